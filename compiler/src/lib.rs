@@ -1,0 +1,1 @@
+//! The dafc compiler (work in progress: see issue 3).

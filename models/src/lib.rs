@@ -1,0 +1,1 @@
+//! Graph IR and the DAFStereoNets zoo (work in progress: see issue 3).
