@@ -1,6 +1,6 @@
 //! [`DafOp`]: one value for "a validated node of one of our seven ops", with dispatch.
 
-use crate::attrs::AttrSource;
+use crate::attrs::{AttrSource, AttrValue};
 use crate::ops::{ccv, corr1d, dfn, lga, pac, sabf, sga};
 use crate::shape::fmt_shape;
 use crate::{DimLike, OpError, OpSchema, Tensor, TensorView};
@@ -46,6 +46,22 @@ impl DafOp {
 
     pub fn op_type(&self) -> &'static str {
         self.schema().op_type
+    }
+
+    /// Every attribute with its value, in schema order: what an exporter writes on the node
+    /// (always explicitly, never relying on defaults).
+    pub fn attributes(&self) -> Vec<(&'static str, AttrValue)> {
+        use AttrValue::{Float, Int};
+        let i = |v: usize| Int(v as i64);
+        match self {
+            DafOp::SemiGlobalAggregation(_) => vec![],
+            DafOp::LocalGuidedAggregation(o) => vec![("radius", i(o.radius)), ("iterations", i(o.iterations))],
+            DafOp::PixelAdaptiveConv(o) => vec![("kernel_size", i(o.kernel_size)), ("dilation", i(o.dilation)), ("padding", i(o.padding))],
+            DafOp::DynamicLocalFilter(o) => vec![("kernel_size", i(o.kernel_size)), ("dilation", i(o.dilation))],
+            DafOp::SegAwareBilateralFilter(o) => vec![("sigma_s", Float(o.sigma_s)), ("sigma_r", Float(o.sigma_r)), ("dilation", i(o.dilation))],
+            DafOp::Correlation1D(o) => vec![("max_disparity", i(o.max_disparity))],
+            DafOp::ConcatCostVolume(o) => vec![("max_disparity", i(o.max_disparity)), ("mask_left", Int(o.mask_left as i64))],
+        }
     }
 
     /// Check the input count against the schema: `inputs[i]` is `None` for an absent optional input.

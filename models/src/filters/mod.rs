@@ -1,0 +1,1 @@
+//! The content-adaptive filters and their guidance networks.
