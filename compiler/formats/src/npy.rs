@@ -3,6 +3,7 @@
 //! Supported element types: `<f4` (read as f32), `<f2` (widened to f32), `<f8` (narrowed to
 //! f32, reported), `<i8` and `<i4` (as i64). That covers every array dafc reads or writes.
 
+use crate::dtype::f16_to_f32;
 use crate::FormatError;
 use std::path::Path;
 
@@ -74,29 +75,6 @@ impl NpyArray {
     }
 }
 
-/// IEEE half to single, exact (kept here so this crate needs no dependency for it).
-fn f16_to_f32(h: u16) -> f32 {
-    let sign = ((h >> 15) as u32) << 31;
-    let exp = ((h >> 10) & 0x1f) as u32;
-    let mant = (h & 0x3ff) as u32;
-    let bits = match (exp, mant) {
-        (0, 0) => sign,
-        (0, m) => {
-            // subnormal: normalise
-            let mut e = 127 - 15 + 1;
-            let mut m = m;
-            while m & 0x400 == 0 {
-                m <<= 1;
-                e -= 1;
-            }
-            sign | ((e as u32) << 23) | ((m & 0x3ff) << 13)
-        }
-        (0x1f, m) => sign | 0x7f80_0000 | (m << 13),
-        (e, m) => sign | ((e + 127 - 15) << 23) | (m << 13),
-    };
-    f32::from_bits(bits)
-}
-
 /// Read a `.npy` file.
 pub fn read(path: impl AsRef<Path>) -> Result<NpyArray, FormatError> {
     let path = path.as_ref();
@@ -144,9 +122,13 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<NpyArray, FormatError> {
         })?;
     let header = std::str::from_utf8(&bytes[start..end])
         .map_err(|_| bad("header is not UTF-8/ASCII".into()))?;
-    let descr = dict_str(header, "descr").ok_or_else(|| bad(format!("no 'descr' in header {header:?}")))?;
-    let dtype = NpyDtype::from_descr(&descr)
-        .ok_or_else(|| bad(format!("unsupported dtype '{descr}' (supported: <f2 <f4 <f8 <i4 <i8)")))?;
+    let descr =
+        dict_str(header, "descr").ok_or_else(|| bad(format!("no 'descr' in header {header:?}")))?;
+    let dtype = NpyDtype::from_descr(&descr).ok_or_else(|| {
+        bad(format!(
+            "unsupported dtype '{descr}' (supported: <f2 <f4 <f8 <i4 <i8)"
+        ))
+    })?;
     match dict_raw(header, "fortran_order") {
         Some(v) if v.starts_with("False") => {}
         Some(v) if v.starts_with("True") => {
@@ -154,7 +136,8 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<NpyArray, FormatError> {
         }
         _ => return Err(bad("no valid 'fortran_order' in header".into())),
     }
-    let shape = dict_shape(header).ok_or_else(|| bad(format!("no valid 'shape' in header {header:?}")))?;
+    let shape =
+        dict_shape(header).ok_or_else(|| bad(format!("no valid 'shape' in header {header:?}")))?;
     let count = shape
         .iter()
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
@@ -179,7 +162,10 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<NpyArray, FormatError> {
 fn dict_raw<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     let pat_sq = format!("'{key}'");
     let pat_dq = format!("\"{key}\"");
-    let pos = header.find(&pat_sq).map(|p| p + pat_sq.len()).or_else(|| header.find(&pat_dq).map(|p| p + pat_dq.len()))?;
+    let pos = header
+        .find(&pat_sq)
+        .map(|p| p + pat_sq.len())
+        .or_else(|| header.find(&pat_dq).map(|p| p + pat_dq.len()))?;
     let rest = header[pos..].trim_start();
     let rest = rest.strip_prefix(':')?;
     Some(rest.trim_start())
@@ -214,7 +200,11 @@ pub fn encode_f32(shape: &[usize], data: &[f32]) -> Vec<u8> {
         1 => format!("({},)", shape[0]),
         _ => format!(
             "({})",
-            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            shape
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     };
     let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_txt}, }}");
@@ -246,7 +236,7 @@ mod tests {
     fn round_trip() {
         let v = [1.0f32, -2.5, 3.25, 0.0, f32::INFINITY, 7.0];
         let bytes = encode_f32(&[2, 3], &v);
-        assert_eq!(bytes.len() % 64, (24) % 64);
+        assert_eq!(bytes.len() % 64, 24, "data starts 64-byte aligned");
         let a = parse(&bytes, "mem").unwrap();
         assert_eq!(a.shape, vec![2, 3]);
         assert_eq!(a.to_f32("mem").unwrap(), v);
@@ -259,24 +249,21 @@ mod tests {
     #[test]
     fn rejects_bad_files() {
         let good = encode_f32(&[2, 3], &[0.0; 6]);
-        let e = parse(&good[..good.len() - 1], "x.npy").unwrap_err().to_string();
-        assert!(e.contains("x.npy") && e.contains("needs 24 data bytes"), "{e}");
+        let e = parse(&good[..good.len() - 1], "x.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("x.npy") && e.contains("needs 24 data bytes"),
+            "{e}"
+        );
         let e = parse(b"hello world", "x.npy").unwrap_err().to_string();
         assert!(e.contains("magic"), "{e}");
-        let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (9999999999999, 9999999999), }\n";
+        let header =
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (9999999999999, 9999999999), }\n";
         let mut huge = b"\x93NUMPY\x01\x00".to_vec();
         huge.extend_from_slice(&(header.len() as u16).to_le_bytes());
         huge.extend_from_slice(header.as_bytes());
         let e = parse(&huge, "x.npy").unwrap_err().to_string();
         assert!(e.contains("overflows"), "{e}");
-    }
-
-    #[test]
-    fn half_conversion_is_exact() {
-        assert_eq!(f16_to_f32(0x3c00), 1.0);
-        assert_eq!(f16_to_f32(0xc000), -2.0);
-        assert_eq!(f16_to_f32(0x0001), 5.960_464_5e-8);
-        assert!(f16_to_f32(0x7e00).is_nan());
-        assert_eq!(f16_to_f32(0x7bff), 65504.0);
     }
 }

@@ -1,0 +1,198 @@
+//! The allow-list of Python names a checkpoint may refer to, and the inert value each one
+//! "builds" when the pickle calls it. Nothing here runs code: `call` only checks arguments
+//! and records what the call describes. A name not listed here is refused by the unpickler
+//! with `global '<module>.<name>' is not allowed`.
+
+use super::pickle::{Id, Obj, StorageRef, TensorRef};
+use crate::dtype::Dtype;
+
+/// An allowed global.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Global {
+    /// `collections.OrderedDict`: what `Module.state_dict()` returns.
+    OrderedDict,
+    /// `torch._utils._rebuild_tensor_v2(storage, offset, size, stride, requires_grad, hooks[, metadata])`.
+    RebuildTensorV2,
+    /// `torch._utils._rebuild_parameter(data, requires_grad, hooks)` (and `_with_state`).
+    RebuildParameter,
+    /// `torch.FloatStorage` and friends: only ever the type inside a persistent id.
+    StorageType(Dtype),
+    /// `builtins.set` / `builtins.frozenset`, which optimizer state may hold.
+    Set,
+    /// `torch.device`, which `map_location`-style metadata may hold.
+    Device,
+}
+
+/// Look a GLOBAL / STACK_GLOBAL name up in the allow-list.
+pub fn resolve(module: &str, name: &str) -> Option<Global> {
+    Some(match (module, name) {
+        ("collections", "OrderedDict") => Global::OrderedDict,
+        ("torch._utils", "_rebuild_tensor_v2") => Global::RebuildTensorV2,
+        ("torch._utils", "_rebuild_parameter") => Global::RebuildParameter,
+        ("torch._utils", "_rebuild_parameter_with_state") => Global::RebuildParameter,
+        ("builtins" | "__builtin__", "set" | "frozenset") => Global::Set,
+        ("torch", "device") => Global::Device,
+        ("torch", storage) => Global::StorageType(storage_dtype(storage)?),
+        _ => return None,
+    })
+}
+
+/// The element type of a typed-storage class name.
+fn storage_dtype(name: &str) -> Option<Dtype> {
+    Some(match name {
+        "FloatStorage" => Dtype::F32,
+        "DoubleStorage" => Dtype::F64,
+        "HalfStorage" => Dtype::F16,
+        "BFloat16Storage" => Dtype::BF16,
+        "LongStorage" => Dtype::I64,
+        "IntStorage" => Dtype::I32,
+        "ShortStorage" => Dtype::I16,
+        "CharStorage" => Dtype::I8,
+        "ByteStorage" => Dtype::U8,
+        "BoolStorage" => Dtype::Bool,
+        _ => return None,
+    })
+}
+
+/// What a call produced: a new object, or one of its arguments passed through.
+pub enum Built {
+    New(Obj),
+    Same(Id),
+}
+
+fn get(objects: &[Obj], id: Id) -> &Obj {
+    objects.get(id).unwrap_or(&Obj::None)
+}
+
+fn non_negative(objects: &[Obj], id: Id, what: &str) -> Result<usize, String> {
+    match get(objects, id) {
+        Obj::Int(v) => usize::try_from(*v).map_err(|_| format!("{what} is {v}, not a size")),
+        other => Err(format!("{what} is a {}, not an int", other.kind())),
+    }
+}
+
+fn int_tuple(objects: &[Obj], id: Id, what: &str) -> Result<Vec<usize>, String> {
+    match get(objects, id) {
+        Obj::Tuple(items) => items
+            .iter()
+            .map(|&i| non_negative(objects, i, what))
+            .collect(),
+        other => Err(format!("{what} is a {}, not a tuple", other.kind())),
+    }
+}
+
+/// "Call" an allowed global with these arguments (ids into `objects`).
+pub fn call(g: Global, args: &[Id], objects: &[Obj]) -> Result<Built, String> {
+    match g {
+        Global::OrderedDict => match args {
+            [] => Ok(Built::New(Obj::Dict(Vec::new()))),
+            _ => Err("OrderedDict called with arguments (only OrderedDict() is expected)".into()),
+        },
+        Global::Set => match args {
+            [] => Ok(Built::New(Obj::Set(Vec::new()))),
+            [items] => match get(objects, *items) {
+                Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => Ok(Built::New(Obj::Set(v.clone()))),
+                other => Err(format!("set() of a {}", other.kind())),
+            },
+            _ => Err("set() with more than one argument".into()),
+        },
+        Global::Device => Ok(Built::New(Obj::Opaque("torch.device"))),
+        Global::RebuildParameter => match args.first().map(|&id| (id, get(objects, id))) {
+            Some((id, Obj::Tensor(_))) => Ok(Built::Same(id)),
+            Some((_, other)) => Err(format!(
+                "_rebuild_parameter of a {}, not a tensor",
+                other.kind()
+            )),
+            None => Err("_rebuild_parameter without arguments".into()),
+        },
+        Global::RebuildTensorV2 => {
+            let [storage, offset, size, stride, ..] = args else {
+                return Err(format!(
+                    "_rebuild_tensor_v2 with {} arguments, expected at least 4",
+                    args.len()
+                ));
+            };
+            let Obj::Storage(storage) = get(objects, *storage) else {
+                return Err(format!(
+                    "_rebuild_tensor_v2 of a {}, not a storage",
+                    get(objects, *storage).kind()
+                ));
+            };
+            let offset = non_negative(objects, *offset, "tensor storage offset")?;
+            let size = int_tuple(objects, *size, "tensor size")?;
+            let stride = int_tuple(objects, *stride, "tensor stride")?;
+            if size.len() != stride.len() {
+                return Err(format!(
+                    "tensor size {size:?} and stride {stride:?} have different ranks"
+                ));
+            }
+            Ok(Built::New(Obj::Tensor(TensorRef {
+                storage: storage.clone(),
+                offset,
+                size,
+                stride,
+            })))
+        }
+        Global::StorageType(_) => Err("a storage type is called directly".into()),
+    }
+}
+
+/// BINPERSID: torch's persistent ids are
+/// `('storage', <StorageType>, key: str, location: str, numel: int[, view_metadata])`,
+/// where legacy files set `view_metadata` to `None` or `(view_key, offset, size)`.
+pub fn persistent_load(pid: Id, objects: &[Obj]) -> Result<StorageRef, String> {
+    let Obj::Tuple(items) = get(objects, pid) else {
+        return Err(format!(
+            "persistent id is a {}, not a tuple",
+            get(objects, pid).kind()
+        ));
+    };
+    let [tag, ty, key, location, _numel, rest @ ..] = items.as_slice() else {
+        return Err(format!(
+            "persistent id has {} fields, expected ('storage', type, key, location, numel)",
+            items.len()
+        ));
+    };
+    if get(objects, *tag) != &Obj::Str("storage".into()) {
+        return Err("persistent id does not start with 'storage'".into());
+    }
+    let Obj::Global(Global::StorageType(dtype)) = get(objects, *ty) else {
+        return Err(format!(
+            "persistent id's storage type is a {}, not a typed storage class",
+            get(objects, *ty).kind()
+        ));
+    };
+    let key = match get(objects, *key) {
+        Obj::Str(s) => s.clone(),
+        Obj::Int(v) => v.to_string(),
+        other => return Err(format!("storage key is a {}", other.kind())),
+    };
+    if !matches!(get(objects, *location), Obj::Str(_)) {
+        return Err("storage location is not a string".into());
+    }
+    let view = match rest {
+        [] => None,
+        [v] => match get(objects, *v) {
+            Obj::None => None,
+            Obj::Tuple(t) => match t.as_slice() {
+                [_view_key, off, len] => Some((
+                    non_negative(objects, *off, "storage view offset")?,
+                    non_negative(objects, *len, "storage view size")?,
+                )),
+                _ => return Err("storage view metadata is not (key, offset, size)".into()),
+            },
+            other => return Err(format!("storage view metadata is a {}", other.kind())),
+        },
+        _ => {
+            return Err(format!(
+                "persistent id has {} fields, expected 5 or 6",
+                items.len()
+            ))
+        }
+    };
+    Ok(StorageRef {
+        key,
+        dtype: *dtype,
+        view,
+    })
+}
