@@ -4,7 +4,9 @@
 //! `<path>.weight`, `<path>.bias`, `<path>.running_mean`... exactly as PyTorch names them, so the
 //! declared parameter set of a network is its reference state_dict.
 
+pub mod blocks;
 mod layers;
+mod order;
 mod shapes;
 
 pub use layers::{BnSpec, ConvSpec};
@@ -93,8 +95,21 @@ impl Builder {
         self.g.outputs.push(v);
     }
 
-    /// Declare a parameter that the eval graph reads.
+    /// Declare a parameter that the eval graph reads. Declaring the same name again returns the
+    /// same value: that is how a module applied twice (the feature extractor on both images)
+    /// shares its weights, as in the reference.
     pub fn param(&mut self, name: &str, shape: &[usize], role: ParamRole) -> ValueId {
+        if let Some(i) = self.g.params.iter().position(|p| p.name == name) {
+            assert_eq!(self.g.params[i].shape, shape, "parameter {name} declared twice with different shapes");
+            if let Some(v) = self.g.params[i].value {
+                return v;
+            }
+            // declared unused first, read now
+            let (dtype, shape) = (self.g.params[i].dtype, self.g.params[i].shape.iter().map(|&d| Dim::Known(d)).collect());
+            let v = self.new_value(name, dtype, shape);
+            self.g.params[i].value = Some(v);
+            return v;
+        }
         let dtype = if role == ParamRole::BnCount { DType::I64 } else { DType::F32 };
         let v = self.new_value(name, dtype, shape.iter().map(|&d| Dim::Known(d)).collect());
         self.g.params.push(Param { name: name.to_string(), shape: shape.to_vec(), dtype, role, value: Some(v), bn_formula: None });
@@ -103,6 +118,9 @@ impl Builder {
 
     /// Declare a parameter that is in the state_dict but not read in eval.
     pub fn unused_param(&mut self, name: &str, shape: &[usize], role: ParamRole) {
+        if self.g.params.iter().any(|p| p.name == name) {
+            return; // declared already (a shared module applied twice)
+        }
         let dtype = if role == ParamRole::BnCount { DType::I64 } else { DType::F32 };
         self.g.params.push(Param { name: name.to_string(), shape: shape.to_vec(), dtype, role, value: None, bn_formula: None });
     }

@@ -1,0 +1,238 @@
+//! The DAF-SGA block `SGA_CostAggregation(is_guide_from_img=True, downsample_scale=4,
+//! is_lga=False, cost_volume_in_channels=Cin)` (`sga_11.py:471-523`, ops.md §7.1): guidance from
+//! the full-resolution left image (GetInput4Guidance + Guidance_11), then CostAggregation_11 with
+//! 4 SGA blocks. Every BN of `sga_11.py` is the GANet-lib SyncBatchNorm (Q14).
+
+use crate::builder::blocks::{
+    basic_conv, basic_conv_no_bn, conv2x, feature_hourglass, guidance_sg_heads, sga_block,
+    Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
+};
+use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
+use crate::ir::ValueId;
+use crate::zoo::Settings;
+
+/// The backbones force the downsample scale to 4 whatever the argument says
+/// (`attenStereoNet_sga_psm.py:33`, `_dispnetc.py:45`, `_gcnet.py:43` for quarter GCNet).
+const DS: usize = 4;
+
+/// Apply the DAF-SGA block named `prefix` (the reference's `sga_costAgg`) to `cost_volume`
+/// [N,Cin,D,H/4,W/4], guided by `left_image` [N,3,H,W]. Returns the aggregated volume, same
+/// shape, non-negative (final ReLU).
+pub fn daf_sga(
+    b: &mut Builder,
+    prefix: &str,
+    cost_volume: ValueId,
+    left_image: ValueId,
+    cin: usize,
+    _s: &Settings,
+) -> BuildResult<ValueId> {
+    let cv = b.shape(cost_volume).to_vec();
+    if cv.len() != 5 || cv[1].known() != Some(cin) {
+        return Err(BuildError::new(
+            prefix,
+            format!(
+                "expects a cost volume [N,{cin},D,H/4,W/4], got rank {}",
+                cv.len()
+            ),
+        ));
+    }
+    let bn = BnSpec::ganet_sync();
+    let g_in = input_for_guidance(b, &join(prefix, "get_g_from_img"), left_image, bn)?;
+    let g = guidance_11(b, &join(prefix, "guidance"), g_in, bn)?;
+    cost_aggregation_11(b, &join(prefix, "cost_agg"), cost_volume, &g, cin, bn)
+}
+
+/// `GetInput4Guidance(4)` (`sga_11.py:434-465`): [N,64,H,W] = cat(image branch, upsampled Feature).
+fn input_for_guidance(
+    b: &mut Builder,
+    prefix: &str,
+    img: ValueId,
+    bn: BnSpec,
+) -> BuildResult<ValueId> {
+    let p = |n: &str| join(prefix, n);
+    let mark = b.param_mark();
+    let g = basic_conv(
+        b,
+        &p("conv_start.0"),
+        img,
+        &ConvSpec::new(2, 3, 16, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let g = basic_conv(
+        b,
+        &p("conv_start.1"),
+        g,
+        &ConvSpec::new(2, 16, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let f = feature(b, &p("feature"), img, bn)?;
+    let f = b.conv(&p("conv_refine"), f, &ConvSpec::new(2, 32, 32, 3, 1, 1))?;
+    let s = b.shape(f).to_vec();
+    let f = b.resize_linear(&p("upsample"), f, &[s[2].mul(DS), s[3].mul(DS)], false)?;
+    let f = b.batch_norm(&p("bn_relu.0"), f, bn)?;
+    let f = b.relu(&p("bn_relu.1"), f);
+    b.reorder_params(
+        mark,
+        prefix,
+        &["conv_start", "conv_refine", "feature", "bn_relu"],
+    )?;
+    b.concat(&p("cat"), &[g, f], 1)
+}
+
+/// `Feature(4)` (`sga_11.py:104-198`): conv_start to H/4, then the double hourglass with the
+/// k3 output_padding-1 deconvs.
+fn feature(b: &mut Builder, prefix: &str, img: ValueId, bn: BnSpec) -> BuildResult<ValueId> {
+    let p = |n: &str| join(prefix, n);
+    let mut x = img;
+    for (i, (cin, s)) in [(3, 1), (32, 2), (32, 2), (32, 1)].into_iter().enumerate() {
+        x = basic_conv(
+            b,
+            &p(&format!("conv_start.{i}")),
+            x,
+            &ConvSpec::new(2, cin, 32, 3, s, 1),
+            false,
+            bn,
+            true,
+        )?;
+    }
+    feature_hourglass(b, prefix, x, Conv2xKind::UpDaf, bn)
+}
+
+/// `Guidance_11(4, is_lga=False)` (`sga_11.py:200-297`): conv0 at full resolution, conv1 to H/4,
+/// then the SGA heads (sg3/sg13/sg14 dead).
+fn guidance_11(
+    b: &mut Builder,
+    prefix: &str,
+    g_in: ValueId,
+    bn: BnSpec,
+) -> BuildResult<SgaGuidance> {
+    let p = |n: &str| join(prefix, n);
+    let mark = b.param_mark();
+    let x = basic_conv(
+        b,
+        &p("conv0"),
+        g_in,
+        &ConvSpec::new(2, 64, 16, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv1.0"),
+        x,
+        &ConvSpec::new(2, 16, 32, 3, 2, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv1.1"),
+        x,
+        &ConvSpec::new(2, 32, 32, 3, 2, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let g = guidance_sg_heads(b, prefix, x, bn, false)?;
+    b.reorder_params(mark, prefix, &GUIDANCE_CHILDREN)?;
+    Ok(g)
+}
+
+/// `CostAggregation_11(Cin)` (`sga_11.py:386-429`).
+fn cost_aggregation_11(
+    b: &mut Builder,
+    prefix: &str,
+    x: ValueId,
+    g: &SgaGuidance,
+    cin: usize,
+    bn: BnSpec,
+) -> BuildResult<ValueId> {
+    let p = |n: &str| join(prefix, n);
+    let mark = b.param_mark();
+    let x = basic_conv(
+        b,
+        &p("conv_start"),
+        x,
+        &ConvSpec::new(3, cin, 32, 3, 1, 1),
+        false,
+        bn,
+        false,
+    )?;
+    let rem0 = sga_block(b, &p("sga1"), x, g.sg1, bn)?;
+    let x = basic_conv(
+        b,
+        &p("conv1a"),
+        rem0,
+        &ConvSpec::new(3, 32, 48, 3, 2, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let rem1 = sga_block(b, &p("sga11"), x, g.sg11, bn)?;
+    let x = basic_conv(
+        b,
+        &p("conv2a"),
+        rem1,
+        &ConvSpec::new(3, 48, 64, 3, 2, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x = conv2x(
+        b,
+        &p("deconv2a"),
+        x,
+        rem1,
+        64,
+        48,
+        Conv2xKind::UpDaf,
+        3,
+        bn,
+        true,
+    )?;
+    let x = sga_block(b, &p("sga12"), x, g.sg12, bn)?;
+    let x = conv2x(
+        b,
+        &p("deconv1a"),
+        x,
+        rem0,
+        48,
+        32,
+        Conv2xKind::UpDaf,
+        3,
+        bn,
+        false,
+    )?;
+    let x = sga_block(b, &p("sga2"), x, g.sg2, bn)?;
+    // conv_end: BasicConv(bn=False, relu=True); its bn is registered but never applied
+    let x = basic_conv_no_bn(
+        b,
+        &p("conv_end"),
+        x,
+        &ConvSpec::new(3, 32, cin, 3, 1, 1),
+        true,
+    )?;
+    b.reorder_params(
+        mark,
+        prefix,
+        &[
+            "conv_start",
+            "conv_end",
+            "conv1a",
+            "conv2a",
+            "deconv1a",
+            "deconv2a",
+            "sga1",
+            "sga2",
+            "sga11",
+            "sga12",
+        ],
+    )?;
+    Ok(x)
+}
