@@ -1,9 +1,15 @@
 //! # dafc-runtime
 //!
 //! Optimized CPU kernels for the seven `ai.dafstereo` ops ([`kernels`]), and the adapters that
-//! register them in tract and onnxruntime. Kernels take slices and shapes only; each adapter is
-//! a thin layer that turns its runtime's tensors into [`dafc_ops::TensorView`]s.
+//! register them in tract ([`tract`]) and onnxruntime ([`ort`], feature `ort`). Kernels take
+//! slices and shapes only; each adapter is a thin layer that turns its runtime's tensors into
+//! [`dafc_ops::TensorView`]s. [`Session`] loads a model on either runtime.
 
 pub mod kernels;
+#[cfg(feature = "ort")]
+pub mod ort;
+pub mod session;
+pub mod tract;
 
 pub use kernels::{run, run_into, Threads};
+pub use session::{Backend, IoInfo, NamedTensor, Session, SessionOptions};

@@ -1,1 +1,9 @@
-//! Shared helpers of the conformance tests.
+//! Shared helpers of the conformance tests: the op fixtures, tolerances, model rewriting.
+
+pub mod compare;
+pub mod fixtures;
+pub mod rewrite;
+pub mod runner;
+
+pub use compare::{check_close, max_abs_diff, Tolerance};
+pub use fixtures::{op_cases, reference_dir, OpCase};

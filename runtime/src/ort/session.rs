@@ -1,0 +1,103 @@
+//! The onnxruntime backend of [`crate::Session`]: our operators registered with
+//! `with_operators`, the library loaded through [`super::environment`].
+
+use super::{environment, operator_domain};
+use crate::kernels::Threads;
+use crate::session::{IoInfo, NamedTensor};
+use anyhow::{anyhow, Result};
+use dafc_ops::Dim;
+use ort::session::Session;
+use ort::value::{Outlet, Tensor, ValueType};
+
+pub struct OrtBackend {
+    label: String,
+    session: Session,
+    pub inputs: Vec<IoInfo>,
+    pub outputs: Vec<IoInfo>,
+}
+
+fn io(outlets: &[Outlet]) -> Vec<IoInfo> {
+    outlets
+        .iter()
+        .map(|o| {
+            let shape = match o.dtype() {
+                ValueType::Tensor {
+                    shape,
+                    dimension_symbols,
+                    ..
+                } => Some(
+                    shape
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &d)| {
+                            if d >= 0 {
+                                Dim::Known(d as usize)
+                            } else {
+                                let s = dimension_symbols.get(k).cloned().unwrap_or_default();
+                                Dim::Symbol(if s.is_empty() { "?".into() } else { s })
+                            }
+                        })
+                        .collect(),
+                ),
+                _ => None,
+            };
+            IoInfo {
+                name: o.name().to_string(),
+                shape,
+            }
+        })
+        .collect()
+}
+
+impl OrtBackend {
+    pub fn new(label: &str, bytes: &[u8], threads: Threads) -> Result<Self> {
+        let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
+        let build = || -> ort::Result<Session> {
+            let domain = operator_domain(threads)?;
+            let mut b = Session::builder(&env)?
+                .with_intra_threads(threads.0.max(1))?
+                .with_operators(domain)?;
+            b.commit_from_memory(bytes)
+        };
+        let session =
+            build().map_err(|e| anyhow!("model {label}: onnxruntime cannot load it: {e}"))?;
+        let inputs = io(session.inputs());
+        let outputs = io(session.outputs());
+        Ok(OrtBackend {
+            label: label.to_string(),
+            session,
+            inputs,
+            outputs,
+        })
+    }
+
+    /// Run with inputs already ordered and checked against [`Self::inputs`].
+    pub fn run(&mut self, inputs: Vec<NamedTensor>) -> Result<Vec<NamedTensor>> {
+        let label = self.label.clone();
+        let mut values = Vec::with_capacity(inputs.len());
+        for (name, shape, data) in inputs {
+            let t = Tensor::from_array((shape, data))
+                .map_err(|e| anyhow!("model {label}: input {name}: {e}"))?;
+            values.push((name, t.into_dyn()));
+        }
+        let outs = self
+            .session
+            .run(values)
+            .map_err(|e| anyhow!("model {label}: {e}"))?;
+        let mut result = Vec::new();
+        for info in &self.outputs {
+            let v = outs
+                .get(&info.name)
+                .ok_or_else(|| anyhow!("model {label}: output {} missing", info.name))?;
+            let (shape, data) = v
+                .try_extract_tensor::<f32>()
+                .map_err(|e| anyhow!("model {label}: output {}: {e}", info.name))?;
+            result.push((
+                info.name.clone(),
+                shape.iter().map(|&d| d as usize).collect(),
+                data.to_vec(),
+            ));
+        }
+        Ok(result)
+    }
+}

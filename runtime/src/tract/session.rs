@@ -1,0 +1,147 @@
+//! The tract backend of [`crate::Session`].
+//!
+//! A model whose inputs have symbolic dims is optimized once with the symbols (tract resolves
+//! them per run). If that fails, the plan is built per set of concrete input shapes, at first
+//! run with those shapes, by fixing the input facts from the actual inputs.
+
+use super::{onnx_with_dafc_ops, set_threads};
+use crate::kernels::Threads;
+use crate::session::{IoInfo, NamedTensor};
+use anyhow::{anyhow, Context, Result};
+use dafc_ops::{Dim, DimLike};
+use std::collections::HashMap;
+use std::sync::Arc;
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::infer::GenericFactoid;
+
+type Plan = Arc<TypedRunnableModel>;
+
+pub struct TractBackend {
+    label: String,
+    model: InferenceModel,
+    threads: Threads,
+    /// A plan valid for every input shape (static model, or symbols that tract carried through).
+    general: Option<Plan>,
+    /// Plans specialised to concrete input shapes, when `general` could not be built.
+    by_shape: HashMap<Vec<Vec<usize>>, Plan>,
+    pub inputs: Vec<IoInfo>,
+    pub outputs: Vec<IoInfo>,
+}
+
+fn dims_of(fact: &InferenceFact) -> Option<Vec<Dim>> {
+    if fact.shape.is_open() {
+        return None;
+    }
+    Some(
+        fact.shape
+            .dims()
+            .map(|d| match d {
+                GenericFactoid::Only(t) => match t.as_i64() {
+                    Some(v) if v >= 0 => Dim::Known(v as usize),
+                    _ => Dim::Symbol(t.to_string()),
+                },
+                GenericFactoid::Any => Dim::Symbol("?".into()),
+            })
+            .collect(),
+    )
+}
+
+fn optimize(model: InferenceModel, threads: Threads) -> TractResult<Plan> {
+    let mut typed = model.into_optimized()?;
+    set_threads(&mut typed, threads);
+    typed.into_runnable()
+}
+
+impl TractBackend {
+    pub fn new(label: &str, bytes: &[u8], threads: Threads) -> Result<Self> {
+        // Output shapes come from the ops' shape inference; the file's declared output shapes
+        // would clash with symbolic inputs.
+        let onnx = onnx_with_dafc_ops().with_ignore_output_shapes(true);
+        let model = onnx
+            .model_for_read(&mut &*bytes)
+            .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
+        let io = |outlets: &[OutletId]| -> Result<Vec<IoInfo>> {
+            outlets
+                .iter()
+                .map(|&o| {
+                    let name = model
+                        .outlet_label(o)
+                        .map(str::to_string)
+                        .unwrap_or_else(|| model.node(o.node).name.clone());
+                    Ok(IoInfo {
+                        name,
+                        shape: dims_of(model.outlet_fact(o)?),
+                    })
+                })
+                .collect()
+        };
+        let inputs = io(model.input_outlets()?)?;
+        let outputs = io(model.output_outlets()?)?;
+        let concrete = inputs.iter().all(|i| {
+            i.shape
+                .as_ref()
+                .is_some_and(|s| s.iter().all(|d| d.as_known().is_some()))
+        });
+        let general = match optimize(model.clone(), threads) {
+            Ok(p) => Some(p),
+            // With concrete inputs nothing will change at run time: this is the load error.
+            Err(e) if concrete => return Err(anyhow!("model {label}: {e:#}")),
+            Err(_) => None,
+        };
+        Ok(TractBackend {
+            label: label.to_string(),
+            model,
+            threads,
+            general,
+            by_shape: HashMap::new(),
+            inputs,
+            outputs,
+        })
+    }
+
+    fn plan_for(&mut self, shapes: Vec<Vec<usize>>) -> Result<Plan> {
+        if let Some(p) = &self.general {
+            return Ok(p.clone());
+        }
+        if let Some(p) = self.by_shape.get(&shapes) {
+            return Ok(p.clone());
+        }
+        let mut m = self.model.clone();
+        for (i, s) in shapes.iter().enumerate() {
+            m.set_input_fact(
+                i,
+                InferenceFact::dt_shape(
+                    f32::datum_type(),
+                    s.iter().map(|&d| d.to_dim()).collect::<TVec<_>>(),
+                ),
+            )?;
+        }
+        let plan = optimize(m, self.threads)
+            .map_err(|e| anyhow!("model {}: with input shapes {shapes:?}: {e:#}", self.label))?;
+        self.by_shape.insert(shapes, plan.clone());
+        Ok(plan)
+    }
+
+    /// Run with inputs already ordered and checked against [`Self::inputs`].
+    pub fn run(&mut self, inputs: Vec<NamedTensor>) -> Result<Vec<NamedTensor>> {
+        let shapes: Vec<Vec<usize>> = inputs.iter().map(|t| t.1.clone()).collect();
+        let plan = self.plan_for(shapes)?;
+        let mut values = TVec::new();
+        for (name, shape, data) in inputs {
+            let t = Tensor::from_shape(&shape, &data)
+                .with_context(|| format!("model {}: input {name}", self.label))?;
+            values.push(t.into_tvalue());
+        }
+        let outs = plan
+            .run(values)
+            .map_err(|e| anyhow!("model {}: {e:#}", self.label))?;
+        outs.iter()
+            .zip(&self.outputs)
+            .map(|(t, info)| {
+                let data = t.try_as_plain_ram()?.as_slice::<f32>()?.to_vec();
+                Ok((info.name.clone(), t.shape().to_vec(), data))
+            })
+            .collect::<TractResult<Vec<_>>>()
+            .map_err(|e| anyhow!("model {}: reading outputs: {e}", self.label))
+    }
+}

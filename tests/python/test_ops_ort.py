@@ -1,0 +1,155 @@
+#!/usr/bin/env python3
+"""The op fixtures under Python onnxruntime with libdafc_ort.so registered.
+
+Each case is compared with its output.npy at abs <= 1e-5 * max(1, max|ref|) (exact for
+ConcatCostVolume) and, when the Rust tests have written them (target/conformance/contract_ref),
+with the dafc_ops reference kernel's output. Then the error cases: a wrong input shape at run
+time and a bad attribute at load must raise exceptions that name the op, input or attribute.
+
+Usage: .venv/bin/python tests/python/test_ops_ort.py [--lib PATH] [--reference DIR]
+Prints one line per test and a final "N passed, N failed"; exits 1 if anything failed.
+"""
+import argparse
+import glob
+import json
+import os
+import sys
+import traceback
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+
+
+def tolerance(op, ref):
+    if op == "ConcatCostVolume":
+        return 0.0
+    return 1e-5 * max(1.0, float(np.max(np.abs(ref))) if ref.size else 1.0)
+
+
+def session(lib, model):
+    so = ort.SessionOptions()
+    so.register_custom_ops_library(lib)
+    src = model if isinstance(model, str) else model.SerializeToString()
+    return ort.InferenceSession(src, so, providers=["CPUExecutionProvider"])
+
+
+def load_inputs(case_dir):
+    m = onnx.load(os.path.join(case_dir, "model.onnx"))
+    return m, {i.name: np.load(os.path.join(case_dir, f"input_{i.name}.npy")) for i in m.graph.input}
+
+
+def compare(what, got, want, tol):
+    if got.shape != want.shape:
+        raise AssertionError(f"{what}: shape {got.shape}, expected {want.shape}")
+    err = float(np.max(np.abs(got.astype(np.float64) - want.astype(np.float64)))) if got.size else 0.0
+    if not err <= tol:
+        raise AssertionError(f"{what}: max |diff| {err:.3e} > {tol:.3e}")
+    return err
+
+
+def op_case(lib, case_dir, contract_dir):
+    name = os.path.basename(case_dir)
+    meta = json.load(open(os.path.join(case_dir, "meta.json")))
+    _, feeds = load_inputs(case_dir)
+    (y,) = session(lib, os.path.join(case_dir, "model.onnx")).run(None, feeds)
+    ref = np.load(os.path.join(case_dir, "output.npy"))
+    tol = tolerance(meta["op"], ref)
+    msg = f"{meta['op']:<24} max|Δ| vs output.npy {compare(name, y, ref, tol):.3e}"
+    contract = os.path.join(contract_dir, f"{name}.npy")
+    if os.path.exists(contract):
+        msg += f", vs dafc_ops {compare(name + ' vs dafc_ops', y, np.load(contract), tol):.3e}"
+    else:
+        msg += " (no dafc_ops reference dumped: run cargo test first)"
+    return msg
+
+
+def expect_error(fn, words):
+    try:
+        fn()
+    except Exception as e:  # onnxruntime raises its own exception classes
+        text = str(e)
+        missing = [w for w in words if w not in text]
+        if missing:
+            raise AssertionError(f"error does not mention {missing}: {text}")
+        return text.strip().splitlines()[0][:200]
+    raise AssertionError("no error was raised")
+
+
+def run_time_shape_error(lib, ops_dir):
+    case_dir = os.path.join(ops_dir, "sga_n1c2d5_13x21")
+    m, feeds = load_inputs(case_dir)
+    # Every dim symbolic: onnxruntime cannot refuse the input, only the op can.
+    for v in list(m.graph.input) + list(m.graph.output):
+        for k, d in enumerate(v.type.tensor_type.shape.dim):
+            d.dim_param = f"{v.name}_{k}"
+    s = session(lib, m)
+    bad = dict(feeds)
+    bad["G_up"] = np.zeros((1, 2, 5, 12, 21), np.float32)
+    text = expect_error(lambda: s.run(None, bad), ["SemiGlobalAggregation", "G_up", "[1,2,5,12,21]"])
+    (y,) = s.run(None, feeds)  # the session survives the error
+    compare("after the error", y, np.load(os.path.join(case_dir, "output.npy")), 1e-5 * 10)
+    return text
+
+
+def bad_attribute(lib, ops_dir):
+    out = []
+    for case, attr, value in [("lga_r2_it1_n1d7_13x21", "iterations", 0), ("pac_4d_k5d2_n2_13x21", "kernel_size", 4)]:
+        m, _ = load_inputs(os.path.join(ops_dir, case))
+        for a in m.graph.node[0].attribute:
+            if a.name == attr:
+                a.i = value
+        out.append(expect_error(lambda: session(lib, m), [m.graph.node[0].op_type, attr, f"= {value}"]))
+    return " | ".join(out)
+
+
+def library_serves_many_sessions(lib, ops_dir):
+    case_dir = os.path.join(ops_dir, "ccv_mask0_n2c3_13x21_d8")
+    _, feeds = load_inputs(case_dir)
+    ref = np.load(os.path.join(case_dir, "output.npy"))
+    for _ in range(3):
+        (y,) = session(lib, os.path.join(case_dir, "model.onnx")).run(None, feeds)
+        compare("repeat", y, ref, 0.0)
+    return "3 more sessions share the library"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--lib", default=os.path.join(ROOT, "target", "release", "libdafc_ort.so"))
+    ap.add_argument("--reference", default=os.environ.get("DAFC_REFERENCE", "/work/shared/reference"))
+    ap.add_argument("--contract", default=os.path.join(ROOT, "target", "conformance", "contract_ref"))
+    args = ap.parse_args()
+    ops_dir = os.path.join(args.reference, "ops")
+    if not os.path.exists(args.lib):
+        print(f"FAIL library: {args.lib} does not exist (cargo build --release)")
+        print("0 passed, 1 failed")
+        return 1
+    print(f"onnxruntime {ort.__version__}, library {args.lib}")
+    tests = [(f"op {os.path.basename(d)}", lambda d=d: op_case(args.lib, d, args.contract))
+             for d in sorted(glob.glob(os.path.join(ops_dir, "*"))) if os.path.exists(os.path.join(d, "model.onnx"))]
+    if not tests:
+        print(f"FAIL fixtures: no op cases under {ops_dir}")
+        print("0 passed, 1 failed")
+        return 1
+    tests += [
+        ("error run-time shape", lambda: run_time_shape_error(args.lib, ops_dir)),
+        ("error bad attribute", lambda: bad_attribute(args.lib, ops_dir)),
+        ("library many sessions", lambda: library_serves_many_sessions(args.lib, ops_dir)),
+    ]
+    passed = failed = 0
+    for name, fn in tests:
+        try:
+            print(f"PASS {name}: {fn()}")
+            passed += 1
+        except Exception as e:
+            print(f"FAIL {name}: {e}")
+            traceback.print_exc(limit=2)
+            failed += 1
+    print(f"{passed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
