@@ -1,11 +1,37 @@
 //! The optimized kernels, one file per op, behind one entry point: [`run`] / [`run_into`].
 //!
 //! Shapes are validated with the op contract ([`dafc_ops::DafOp::infer_shape`]) before any kernel
-//! runs, so a kernel may index without re-checking.
+//! runs, so a kernel may index without re-checking. Kernels take plain slices, shapes and
+//! attribute values (no runtime types), parallelise with [`Threads`] and pick an AVX2+FMA or a
+//! portable scalar inner loop at run time ([`simd`]).
+//!
+//! | op | kernel | bit-exact with the reference kernel? |
+//! |---|---|---|
+//! | `SemiGlobalAggregation` | [`sga`] | yes (same order, separate mul and add) |
+//! | `LocalGuidedAggregation` | [`lga`] | yes (same order, separate mul and add) |
+//! | `PixelAdaptiveConv` | [`pac`] | no: FMA GEMM; the Gaussian kernel itself is bit-exact |
+//! | `DynamicLocalFilter` | [`dfn`] | no: FMA, same tap order |
+//! | `SegAwareBilateralFilter` | [`sabf`] | no: normalised weights (bit-exact) applied with FMA |
+//! | `Correlation1D` | [`corr1d`] | no: FMA, same channel order |
+//! | `ConcatCostVolume` | [`ccv`] | yes (data movement) |
+
+pub mod ccv;
+pub mod corr1d;
+pub mod dfn;
+mod distance;
+pub mod lga;
+mod local_filter;
+pub mod pac;
+mod pool;
+pub mod sabf;
+pub mod sga;
+pub mod simd;
+mod transpose;
 
 use dafc_ops::{DafOp, OpError, Tensor, TensorView};
 
-/// How many threads a kernel may use. `Threads::default()` is the number of available cores.
+/// How many threads a kernel may use. `Threads::default()` is the number of available cores;
+/// `Threads(1)` runs on the calling thread; `Threads(0)` is the same as the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Threads(pub usize);
 
@@ -25,10 +51,109 @@ pub fn run(op: &DafOp, inputs: &[Option<TensorView>], threads: Threads) -> Resul
 }
 
 /// Validate `inputs` against `op` and run the kernel into `out` (which must have the output size).
-pub fn run_into(op: &DafOp, inputs: &[Option<TensorView>], out: &mut [f32], threads: Threads) -> Result<(), OpError> {
-    let _ = threads;
-    // Until the optimized kernels land (issue 6), every op runs its reference kernel.
-    let y = op.reference(inputs)?;
-    out.copy_from_slice(&y.data);
+/// Every element of `out` is written; its previous content does not matter.
+pub fn run_into(
+    op: &DafOp,
+    inputs: &[Option<TensorView>],
+    out: &mut [f32],
+    threads: Threads,
+) -> Result<(), OpError> {
+    let shapes: Vec<Option<&[usize]>> = inputs.iter().map(|t| t.map(|t| t.shape)).collect();
+    let shape = op.infer_shape(&shapes)?;
+    let size: usize = shape.iter().product();
+    if out.len() != size {
+        return Err(OpError::Input {
+            op: op.op_type(),
+            input: "(output)",
+            problem: format!(
+                "buffer has {} elements, the output {shape:?} needs {size}",
+                out.len()
+            ),
+        });
+    }
+    let get = |i: usize| inputs.get(i).copied().flatten();
+    let req = |i: usize| get(i).expect("infer_shape checked the arity");
+    match op {
+        DafOp::SemiGlobalAggregation(_) => {
+            let x = req(0);
+            sga::run(
+                x.shape,
+                x.data,
+                [req(1).data, req(2).data, req(3).data, req(4).data],
+                out,
+                threads,
+            );
+        }
+        DafOp::LocalGuidedAggregation(a) => {
+            let x = req(0);
+            lga::run(
+                x.shape,
+                x.data,
+                req(1).data,
+                a.radius,
+                a.iterations,
+                out,
+                threads,
+            );
+        }
+        DafOp::PixelAdaptiveConv(a) => {
+            let (x, g, w) = (req(0), req(1), req(2));
+            let p = pac::Params {
+                kernel_size: a.kernel_size,
+                dilation: a.dilation,
+            };
+            pac::run(
+                x.shape,
+                x.data,
+                g.shape,
+                g.data,
+                w.shape,
+                w.data,
+                get(3).map(|b| b.data),
+                p,
+                out,
+                threads,
+            );
+        }
+        DafOp::DynamicLocalFilter(a) => {
+            let x = req(0);
+            dfn::run(
+                x.shape,
+                x.data,
+                req(1).data,
+                get(2).map(|b| b.data),
+                a.kernel_size,
+                a.dilation,
+                out,
+                threads,
+            );
+        }
+        DafOp::SegAwareBilateralFilter(a) => {
+            let (x, e) = (req(0), req(1));
+            let p = sabf::Params {
+                radius: a.radius(),
+                dilation: a.dilation,
+                spatial: a.spatial_weights(),
+                sigma_r_squared: a.sigma_r_squared(),
+            };
+            sabf::run(x.shape, x.data, e.shape, e.data, &p, out, threads);
+        }
+        DafOp::Correlation1D(a) => {
+            let l = req(0);
+            corr1d::run(l.shape, l.data, req(1).data, a.max_disparity, out, threads);
+        }
+        DafOp::ConcatCostVolume(a) => {
+            let l = req(0);
+            ccv::run(
+                l.shape,
+                l.data,
+                req(1).data,
+                a.max_disparity,
+                a.mask_left,
+                out,
+                threads,
+            );
+        }
+    }
     Ok(())
 }

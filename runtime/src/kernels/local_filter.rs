@@ -1,0 +1,176 @@
+//! The per-pixel dilated k×k filter shared by DFN and SABF:
+//! `out[p, y, x] = Σ_j Xpad[p, y+oy_j, x+ox_j] · wts[j, y, x]  (+ bias[y, x])` for every plane p
+//! (a channel, or a (channel, disparity) slice of a 5-D volume), the same weights for all planes.
+//!
+//! **Threads.** Work items are groups of [`GROUP`] planes.
+//! **Memory.** Each plane is first copied into a zero-padded scratch plane (so every tap is an
+//! unconditional load and the borders need no special case); the weights of one image row
+//! (k² rows of W floats) stay in L1 while the group's planes stream through them.
+//! **SIMD.** 8 pixels per vector; one weight load feeds the FMAs of all planes of the group.
+//! If the padding would be larger than the image (huge dilations) a direct scalar path with
+//! bounds checks runs instead.
+
+use super::distance::tap_offset;
+use super::pool;
+use super::simd;
+use super::Threads;
+
+/// Planes per work item: 4 planes share each weight load (1.25 loads per FMA).
+const GROUP: usize = 4;
+
+pub(crate) struct LocalFilter<'a> {
+    pub k: usize,
+    pub dil: usize,
+    pub h: usize,
+    pub w: usize,
+    /// [k², H, W]
+    pub wts: &'a [f32],
+    /// [H, W], added after the sum
+    pub bias: Option<&'a [f32]>,
+}
+
+impl LocalFilter<'_> {
+    /// Filter the planes of `x` (a whole number of [H,W] planes) into `out`.
+    pub(crate) fn run(&self, x: &[f32], out: &mut [f32], threads: Threads) {
+        let hw = self.h * self.w;
+        let pad = (self.k - 1) / 2 * self.dil;
+        let avx = simd::avx2_fma();
+        if pad > self.h.max(self.w) {
+            pool::for_each_chunk(
+                threads,
+                out,
+                hw,
+                || (),
+                |_, i, o| self.direct(&x[i * hw..(i + 1) * hw], o),
+            );
+            return;
+        }
+        let (hs, ws) = (self.h + 2 * pad, self.w + 2 * pad);
+        pool::for_each_chunk(
+            threads,
+            out,
+            GROUP * hw,
+            || vec![0.0f32; GROUP * hs * ws],
+            |padded, i, o| {
+                let planes = o.len() / hw;
+                let xin = &x[i * GROUP * hw..i * GROUP * hw + planes * hw];
+                // Copy into the interior; the border stays zero for the scratch's lifetime.
+                for p in 0..planes {
+                    for y in 0..self.h {
+                        let dst = p * hs * ws + (y + pad) * ws + pad;
+                        padded[dst..dst + self.w].copy_from_slice(
+                            &xin[p * hw + y * self.w..p * hw + y * self.w + self.w],
+                        );
+                    }
+                }
+                self.padded_planes(padded, planes, pad, o, avx);
+            },
+        );
+    }
+
+    /// `planes` padded planes of stride `(h + 2·pad) · (w + 2·pad)` → `o` [planes, H, W].
+    fn padded_planes(&self, padded: &[f32], planes: usize, pad: usize, o: &mut [f32], avx: bool) {
+        let (h, w, k, dil) = (self.h, self.w, self.k, self.dil);
+        let (hw, ws) = (h * w, w + 2 * pad);
+        let ps = (h + 2 * pad) * ws;
+        let taps = k * k;
+        for y in 0..h {
+            let mut x0 = 0;
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: AVX2+FMA present; bounds of every access are asserted in the callee.
+                // A full group runs with all planes in registers, a partial one plane by plane.
+                if planes == GROUP {
+                    x0 = unsafe { self.row_avx2::<GROUP>(padded, pad, y, o) };
+                } else {
+                    for p in 0..planes {
+                        x0 = unsafe {
+                            self.row_avx2::<1>(&padded[p * ps..], pad, y, &mut o[p * hw..])
+                        };
+                    }
+                }
+            }
+            let _ = avx;
+            for x in x0..w {
+                for p in 0..planes {
+                    let base = p * ps + y * ws + x;
+                    let mut acc = 0.0f32;
+                    for j in 0..taps {
+                        let (ky, kx) = (j / k, j % k);
+                        acc +=
+                            padded[base + ky * dil * ws + kx * dil] * self.wts[j * hw + y * w + x];
+                    }
+                    o[p * hw + y * w + x] = acc + self.bias.map_or(0.0, |b| b[y * w + x]);
+                }
+            }
+        }
+    }
+
+    /// The 8-pixel chunks of row `y` for all planes; returns where the scalar tail starts.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn row_avx2<const P: usize>(
+        &self,
+        padded: &[f32],
+        pad: usize,
+        y: usize,
+        o: &mut [f32],
+    ) -> usize {
+        use std::arch::x86_64::*;
+        let (h, w, k, dil) = (self.h, self.w, self.k, self.dil);
+        let (hw, ws) = (h * w, w + 2 * pad);
+        let ps = (h + 2 * pad) * ws;
+        assert!(
+            padded.len() >= (P - 1) * ps + (h + 2 * pad) * ws
+                && o.len() >= (P - 1) * hw + hw
+                && self.wts.len() >= k * k * hw
+        );
+        // Tap (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil] with
+        // ky·dil, kx·dil ≤ 2·pad: inside the padded plane for x + 7 < w.
+        let (pp, wp, op) = (padded.as_ptr(), self.wts.as_ptr(), o.as_mut_ptr());
+        let w8 = w / 8 * 8;
+        for x in (0..w8).step_by(8) {
+            let mut acc = [_mm256_setzero_ps(); P];
+            for ky in 0..k {
+                let row = (y + ky * dil) * ws + x;
+                for kx in 0..k {
+                    let wv = _mm256_loadu_ps(wp.add((ky * k + kx) * hw + y * w + x));
+                    for (p, a) in acc.iter_mut().enumerate() {
+                        *a = _mm256_fmadd_ps(
+                            _mm256_loadu_ps(pp.add(p * ps + row + kx * dil)),
+                            wv,
+                            *a,
+                        );
+                    }
+                }
+            }
+            let b = match self.bias {
+                Some(b) => _mm256_loadu_ps(b.as_ptr().add(y * w + x)),
+                None => _mm256_setzero_ps(),
+            };
+            for (p, a) in acc.iter().enumerate() {
+                _mm256_storeu_ps(op.add(p * hw + y * w + x), _mm256_add_ps(*a, b));
+            }
+        }
+        w8
+    }
+
+    /// Bounds-checked scalar filter of one plane (only for paddings larger than the image).
+    fn direct(&self, x: &[f32], o: &mut [f32]) {
+        let (h, w) = (self.h, self.w);
+        let hw = h * w;
+        for y in 0..h {
+            for xi in 0..w {
+                let mut acc = 0.0f32;
+                for j in 0..self.k * self.k {
+                    let (oy, ox) = tap_offset(j, self.k, self.dil);
+                    let (yy, xx) = (y as isize + oy, xi as isize + ox);
+                    if yy >= 0 && (yy as usize) < h && xx >= 0 && (xx as usize) < w {
+                        acc += x[yy as usize * w + xx as usize] * self.wts[j * hw + y * w + xi];
+                    }
+                }
+                o[y * w + xi] = acc + self.bias.map_or(0.0, |b| b[y * w + xi]);
+            }
+        }
+    }
+}

@@ -1,0 +1,441 @@
+//! `SemiGlobalAggregation` (spec §1): four directional recurrences combined by a running max.
+//!
+//! **Order of operations.** Every output element is computed exactly as the reference kernel
+//! does it: `t = 0; t += c·w0; t += A[d]·w1; t += A[d−1]·w2; t += A[d+1]·w3; t += M·w4` with
+//! separate multiplies and adds (no FMA), the max term `M` with the reference's NaN rule, and
+//! the combine `out = down; out = where(out < up, up, out); … right; … left` with a strict `<`.
+//! The result is bit-identical to `dafc_ops` (the tests compare with `==` on the bits).
+//!
+//! **Memory.** One (n, c) slice ([D,H,W], 1.5 MB at the DAF shapes) at a time per thread, in two
+//! sweeps, without materialising the four direction volumes:
+//! 1. `up` (rows bottom → top) is written straight into `out`;
+//! 2. one top → bottom sweep does, per row `y`: the `down` row (from a [D,W] row buffer that keeps
+//!    the previous row hot), the `right` and `left` scans of that row (on a transposed [W,D] copy
+//!    of the row, so that each pixel's D-vector is contiguous), then combines down, up (from
+//!    `out`), right, left in that order into `out`.
+//!
+//! **SIMD.** Vertical scans are vectorised over W (8 pixels of a row per vector, the recurrence
+//! runs over whole rows); horizontal scans over D (the D-vector of one pixel, with the d±1 taps
+//! as unaligned loads); the right and left scans of a row are interleaved so that two
+//! independent dependency chains overlap. Rows/D-vectors are transposed with 8×8 register
+//! transposes.
+//!
+//! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
+
+use super::pool;
+use super::simd;
+use super::transpose::transpose;
+use super::Threads;
+
+/// Per-thread row buffers (each [D,W] or [W,D]).
+struct Scratch {
+    prev: Vec<f32>,
+    cur: Vec<f32>,
+    xt: Vec<f32>,
+    ar: Vec<f32>,
+    al: Vec<f32>,
+    rt: Vec<f32>,
+    lt: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(d: usize, w: usize) -> Self {
+        let z = || vec![0.0f32; d * w];
+        Scratch {
+            prev: z(),
+            cur: z(),
+            xt: z(),
+            ar: z(),
+            al: z(),
+            rt: z(),
+            lt: z(),
+        }
+    }
+}
+
+/// `shape` = [N,C,D,H,W] of `x` and `out`; `g` = down, up, right, left, each [N,C,5,H,W].
+pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads: Threads) {
+    let (d, h, w) = (shape[2], shape[3], shape[4]);
+    let vol = d * h * w;
+    let plane = 5 * h * w;
+    let avx = simd::avx2_fma();
+    pool::for_each_chunk(
+        threads,
+        out,
+        vol,
+        || Scratch::new(d, w),
+        |s, i, o| {
+            let gs = g.map(|gk| &gk[i * plane..(i + 1) * plane]);
+            slice(&x[i * vol..(i + 1) * vol], gs, d, h, w, s, o, avx);
+        },
+    );
+}
+
+/// One (n, c) slice: `x`, `out` [D,H,W]; `g[k]` [5,H,W].
+#[allow(clippy::too_many_arguments)]
+fn slice(
+    x: &[f32],
+    g: [&[f32]; 4],
+    d: usize,
+    h: usize,
+    w: usize,
+    s: &mut Scratch,
+    out: &mut [f32],
+    avx: bool,
+) {
+    let hw = h * w;
+    let wrow = |k: usize, y: usize| -> [&[f32]; 5] {
+        std::array::from_fn(|j| &g[k][j * hw + y * w..j * hw + y * w + w])
+    };
+    // Sweep 1: up (previous pixel (y+1, x)), straight into `out`.
+    for (i, y) in (0..h).rev().enumerate() {
+        vertical(
+            x,
+            y,
+            w,
+            hw,
+            d,
+            (i > 0).then_some(&s.prev[..]),
+            wrow(1, y),
+            &mut s.cur,
+            avx,
+        );
+        for dd in 0..d {
+            out[dd * hw + y * w..dd * hw + y * w + w].copy_from_slice(&s.cur[dd * w..dd * w + w]);
+        }
+        std::mem::swap(&mut s.prev, &mut s.cur);
+    }
+    // Sweep 2: down, right, left, and the combine, row by row.
+    for y in 0..h {
+        vertical(
+            x,
+            y,
+            w,
+            hw,
+            d,
+            (y > 0).then_some(&s.prev[..]),
+            wrow(0, y),
+            &mut s.cur,
+            avx,
+        );
+        transpose(&x[y * w..], hw, d, w, &mut s.xt, d);
+        horizontal(
+            &s.xt,
+            d,
+            w,
+            wrow(2, y),
+            wrow(3, y),
+            &mut s.ar,
+            &mut s.al,
+            avx,
+        );
+        transpose(&s.ar, d, w, d, &mut s.rt, w);
+        transpose(&s.al, d, w, d, &mut s.lt, w);
+        for dd in 0..d {
+            let o = &mut out[dd * hw + y * w..dd * hw + y * w + w];
+            let r = dd * w..dd * w + w;
+            combine(&s.cur[r.clone()], &s.rt[r.clone()], &s.lt[r], o, avx);
+        }
+        std::mem::swap(&mut s.prev, &mut s.cur);
+    }
+}
+
+/// The first pixel of a scan line, `C·w0 + C·w1 + C·w2 + C·w3 + C·w4` in that order.
+///
+/// Like [`elem`] the sum starts from the first product, not from `0.0 + …`: the compiled
+/// reference kernel does the same (its `0.0 +` is folded away, which shows only in the sign of
+/// an all-(−0) sum), and matching it keeps the results bit-identical, zeros included.
+#[inline(always)]
+fn first_elem(c: f32, wv: [f32; 5]) -> f32 {
+    let mut t = c * wv[0];
+    t += c * wv[1];
+    t += c * wv[2];
+    t += c * wv[3];
+    t += c * wv[4];
+    t
+}
+
+/// One output element of the recurrence, in the reference order (separate mul and add),
+/// starting from the first product (see [`first_elem`]).
+#[inline(always)]
+fn elem(c: f32, t1: f32, t2: f32, t3: f32, m: f32, wv: [f32; 5]) -> f32 {
+    let mut t = c * wv[0];
+    t += t1 * wv[1];
+    t += t2 * wv[2];
+    t += t3 * wv[3];
+    t += m * wv[4];
+    t
+}
+
+/// `where(o < a, a, o)`: the reference's strict-`<` combine (NaN-sticky in `o`).
+#[inline(always)]
+fn keep_max(o: f32, a: f32) -> f32 {
+    if o < a {
+        a
+    } else {
+        o
+    }
+}
+
+/// A vertical-scan row: `cur` [D,W] from `prev` [D,W] (None on the first row of the scan) and
+/// the input row `x[:, y, :]`.
+#[allow(clippy::too_many_arguments)]
+fn vertical(
+    x: &[f32],
+    y: usize,
+    w: usize,
+    hw: usize,
+    d: usize,
+    prev: Option<&[f32]>,
+    wr: [&[f32]; 5],
+    cur: &mut [f32],
+    avx: bool,
+) {
+    let xrow = &x[y * w..];
+    let mut x0 = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: AVX2 present; all pointers index rows of length `w` at 8-aligned-count
+        // offsets below `w / 8 * 8`, inside `xrow` (D rows of stride hw), `prev`/`cur` ([D,W])
+        // and the five weight rows.
+        x0 = unsafe { vertical_avx2(xrow, hw, w, d, prev, wr, cur) };
+    }
+    let _ = avx;
+    for xi in x0..w {
+        let wv: [f32; 5] = std::array::from_fn(|j| wr[j][xi]);
+        match prev {
+            None => {
+                for dd in 0..d {
+                    let c = xrow[dd * hw + xi];
+                    cur[dd * w + xi] = first_elem(c, wv);
+                }
+            }
+            Some(p) => {
+                let mut m = p[xi];
+                for dd in 1..d {
+                    m = keep_max(m, p[dd * w + xi]);
+                }
+                for dd in 0..d {
+                    let c = xrow[dd * hw + xi];
+                    let t2 = if dd > 0 { p[(dd - 1) * w + xi] } else { c };
+                    let t3 = if dd + 1 < d { p[(dd + 1) * w + xi] } else { c };
+                    cur[dd * w + xi] = elem(c, p[dd * w + xi], t2, t3, m, wv);
+                }
+            }
+        }
+    }
+}
+
+/// The 8-pixel chunks of [`vertical`]; returns where the scalar tail starts.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn vertical_avx2(
+    xrow: &[f32],
+    hw: usize,
+    w: usize,
+    d: usize,
+    prev: Option<&[f32]>,
+    wr: [&[f32]; 5],
+    cur: &mut [f32],
+) -> usize {
+    use std::arch::x86_64::*;
+    let w8 = w / 8 * 8;
+    assert!(
+        xrow.len() >= (d - 1) * hw + w
+            && cur.len() >= d * w
+            && prev.is_none_or(|p| p.len() >= d * w)
+    );
+    let (xp, cp) = (xrow.as_ptr(), cur.as_mut_ptr());
+    for x0 in (0..w8).step_by(8) {
+        let wv: [__m256; 5] = std::array::from_fn(|j| _mm256_loadu_ps(wr[j].as_ptr().add(x0)));
+        match prev {
+            None => {
+                for dd in 0..d {
+                    let c = _mm256_loadu_ps(xp.add(dd * hw + x0));
+                    let mut t = _mm256_mul_ps(c, wv[0]);
+                    for &wj in &wv[1..] {
+                        t = _mm256_add_ps(t, _mm256_mul_ps(c, wj));
+                    }
+                    _mm256_storeu_ps(cp.add(dd * w + x0), t);
+                }
+            }
+            Some(p) => {
+                let pp = p.as_ptr();
+                // max_ps(candidate, m) returns m when the candidate is NaN and keeps a NaN m:
+                // the reference's argmax rule (M is NaN iff A[0] is NaN).
+                let mut m = _mm256_loadu_ps(pp.add(x0));
+                for dd in 1..d {
+                    m = _mm256_max_ps(_mm256_loadu_ps(pp.add(dd * w + x0)), m);
+                }
+                for dd in 0..d {
+                    let c = _mm256_loadu_ps(xp.add(dd * hw + x0));
+                    let t1 = _mm256_loadu_ps(pp.add(dd * w + x0));
+                    let t2 = if dd > 0 {
+                        _mm256_loadu_ps(pp.add((dd - 1) * w + x0))
+                    } else {
+                        c
+                    };
+                    let t3 = if dd + 1 < d {
+                        _mm256_loadu_ps(pp.add((dd + 1) * w + x0))
+                    } else {
+                        c
+                    };
+                    let mut t = _mm256_mul_ps(c, wv[0]);
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t1, wv[1]));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t2, wv[2]));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t3, wv[3]));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(m, wv[4]));
+                    _mm256_storeu_ps(cp.add(dd * w + x0), t);
+                }
+            }
+        }
+    }
+    w8
+}
+
+/// The right (x = 0 → W−1) and left (x = W−1 → 0) scans of one row, on `xt` [W,D] (pixel-major),
+/// into `ar`, `al` [W,D]. The two scans are interleaved: independent chains overlap.
+#[allow(clippy::too_many_arguments)]
+fn horizontal(
+    xt: &[f32],
+    d: usize,
+    w: usize,
+    wr: [&[f32]; 5],
+    wl: [&[f32]; 5],
+    ar: &mut [f32],
+    al: &mut [f32],
+    avx: bool,
+) {
+    let px = |xi: usize| xi * d..xi * d + d;
+    let wv = |g: &[&[f32]; 5], xi: usize| -> [f32; 5] { std::array::from_fn(|j| g[j][xi]) };
+    first(&xt[px(0)], wv(&wr, 0), &mut ar[px(0)]);
+    first(&xt[px(w - 1)], wv(&wl, w - 1), &mut al[px(w - 1)]);
+    for i in 1..w {
+        let (xr, xl) = (i, w - 1 - i);
+        let (done, rest) = ar.split_at_mut(xr * d);
+        step(
+            &done[(xr - 1) * d..],
+            &xt[px(xr)],
+            wv(&wr, xr),
+            &mut rest[..d],
+            avx,
+        );
+        let (head, tail) = al.split_at_mut((xl + 1) * d);
+        step(
+            &tail[..d],
+            &xt[px(xl)],
+            wv(&wl, xl),
+            &mut head[xl * d..],
+            avx,
+        );
+    }
+}
+
+/// First pixel of a scan line: `C·w0 + C·w1 + … + C·w4` in that order.
+fn first(c: &[f32], wv: [f32; 5], out: &mut [f32]) {
+    for (o, &ci) in out.iter_mut().zip(c) {
+        *o = first_elem(ci, wv);
+    }
+}
+
+/// One pixel of a horizontal scan: `out` (D) from the previous pixel's `prev` (D) and input `c`.
+fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32], avx: bool) {
+    let d = c.len();
+    #[cfg(target_arch = "x86_64")]
+    if avx && d >= 10 {
+        // SAFETY: AVX2 present; prev, c and out have D ≥ 10 elements (checked in the callee).
+        unsafe { step_avx2(&prev[..d], c, wv, &mut out[..d]) };
+        return;
+    }
+    let _ = avx;
+    let mut m = prev[0];
+    for &v in &prev[1..d] {
+        m = keep_max(m, v);
+    }
+    for dd in 0..d {
+        let t2 = if dd > 0 { prev[dd - 1] } else { c[dd] };
+        let t3 = if dd + 1 < d { prev[dd + 1] } else { c[dd] };
+        out[dd] = elem(c[dd], prev[dd], t2, t3, m, wv);
+    }
+}
+
+/// [`step`] vectorised over D: interior disparities 1..D−1 in chunks of 8 with the d±1 taps as
+/// unaligned loads; the two ends (input-cost fallbacks) and the tail in scalar.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let d = c.len();
+    assert!(d >= 10 && prev.len() == d && out.len() == d);
+    let (pp, cp, op) = (prev.as_ptr(), c.as_ptr(), out.as_mut_ptr());
+    // max over prev with the reference's NaN rule: start every lane at prev[0] so that a NaN
+    // prev[0] poisons all lanes and any other NaN candidate is ignored by max_ps(cand, m).
+    let d8 = d / 8 * 8;
+    let mut mv = _mm256_set1_ps(prev[0]);
+    for i in (0..d8).step_by(8) {
+        mv = _mm256_max_ps(_mm256_loadu_ps(pp.add(i)), mv);
+    }
+    let m4 = _mm_max_ps(_mm256_extractf128_ps::<1>(mv), _mm256_castps256_ps128(mv));
+    let m2 = _mm_max_ps(_mm_movehl_ps(m4, m4), m4);
+    let m1 = _mm_max_ss(_mm_shuffle_ps::<1>(m2, m2), m2);
+    let mut m = _mm_cvtss_f32(m1);
+    for &v in &prev[d8..] {
+        m = keep_max(m, v);
+    }
+    out[0] = elem(c[0], prev[0], c[0], prev[1], m, wv);
+    let w: [__m256; 5] = std::array::from_fn(|j| _mm256_set1_ps(wv[j]));
+    let mm = _mm256_set1_ps(m);
+    let mut dd = 1;
+    while dd + 8 < d {
+        let cv = _mm256_loadu_ps(cp.add(dd));
+        let mut t = _mm256_mul_ps(cv, w[0]);
+        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd)), w[1]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd - 1)), w[2]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd + 1)), w[3]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(mm, w[4]));
+        _mm256_storeu_ps(op.add(dd), t);
+        dd += 8;
+    }
+    while dd + 1 < d {
+        out[dd] = elem(c[dd], prev[dd], prev[dd - 1], prev[dd + 1], m, wv);
+        dd += 1;
+    }
+    out[d - 1] = elem(c[d - 1], prev[d - 1], prev[d - 2], c[d - 1], m, wv);
+}
+
+/// `o = where(o < a, a, o)` for a = up (already in `out`), right, left, starting from `down`.
+fn combine(down: &[f32], rt: &[f32], lt: &[f32], out: &mut [f32], avx: bool) {
+    let w = out.len();
+    let mut x0 = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: AVX2 present; all four rows have `w` elements and chunks stay below w/8*8.
+        x0 = unsafe { combine_avx2(&down[..w], &rt[..w], &lt[..w], out) };
+    }
+    let _ = avx;
+    for i in x0..w {
+        out[i] = keep_max(keep_max(keep_max(down[i], out[i]), rt[i]), lt[i]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn combine_avx2(down: &[f32], rt: &[f32], lt: &[f32], out: &mut [f32]) -> usize {
+    use std::arch::x86_64::*;
+    let w = out.len();
+    assert!(down.len() == w && rt.len() == w && lt.len() == w);
+    // where(o < a, a, o): the ordered `<` is false for NaN, so a NaN `o` sticks.
+    #[inline(always)]
+    unsafe fn keep(o: __m256, a: __m256) -> __m256 {
+        _mm256_blendv_ps(o, a, _mm256_cmp_ps::<_CMP_LT_OQ>(o, a))
+    }
+    let w8 = w / 8 * 8;
+    for i in (0..w8).step_by(8) {
+        let mut o = _mm256_loadu_ps(down.as_ptr().add(i));
+        o = keep(o, _mm256_loadu_ps(out.as_ptr().add(i)));
+        o = keep(o, _mm256_loadu_ps(rt.as_ptr().add(i)));
+        o = keep(o, _mm256_loadu_ps(lt.as_ptr().add(i)));
+        _mm256_storeu_ps(out.as_mut_ptr().add(i), o);
+    }
+    w8
+}

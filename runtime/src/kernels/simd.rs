@@ -1,0 +1,27 @@
+//! Which instruction set the kernels use. Every kernel has an AVX2+FMA path (x86_64, chosen at
+//! run time) and a portable scalar path (every target, and the tails of the vector loops).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+static FORCE_SCALAR: AtomicBool = AtomicBool::new(false);
+
+/// Force the portable scalar path even where AVX2/FMA exist (tests of the scalar path).
+#[doc(hidden)]
+pub fn force_scalar(on: bool) {
+    FORCE_SCALAR.store(on, Ordering::Relaxed);
+}
+
+/// True when the AVX2+FMA paths may run: the CPU has both features and scalar is not forced.
+#[inline]
+pub(crate) fn avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        !FORCE_SCALAR.load(Ordering::Relaxed)
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}

@@ -1,0 +1,95 @@
+//! Out-of-place matrix transpose (used by SGA to turn a row of D-vectors around).
+//!
+//! `dst[c·dst_stride + r] = src[r·src_stride + c]` for `r < rows`, `c < cols`.
+
+use super::simd;
+
+pub(crate) fn transpose(
+    src: &[f32],
+    src_stride: usize,
+    rows: usize,
+    cols: usize,
+    dst: &mut [f32],
+    dst_stride: usize,
+) {
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    // Bounds that every access below stays within (checked once, so the SIMD path may use raw
+    // pointer arithmetic).
+    assert!((rows - 1) * src_stride + cols <= src.len() && cols <= src_stride);
+    assert!((cols - 1) * dst_stride + rows <= dst.len() && rows <= dst_stride);
+    let (r8, c8) = (rows / 8 * 8, cols / 8 * 8);
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2_fma() {
+        // SAFETY: AVX2 is present; every 8×8 block lies inside the bounds asserted above.
+        unsafe { blocks_avx2(src, src_stride, r8, c8, dst, dst_stride) };
+    } else {
+        scalar(src, src_stride, 0..r8, 0..c8, dst, dst_stride);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    scalar(src, src_stride, 0..r8, 0..c8, dst, dst_stride);
+    scalar(src, src_stride, r8..rows, 0..cols, dst, dst_stride);
+    scalar(src, src_stride, 0..r8, c8..cols, dst, dst_stride);
+}
+
+fn scalar(
+    src: &[f32],
+    ss: usize,
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+    dst: &mut [f32],
+    ds: usize,
+) {
+    for r in rows {
+        for c in cols.clone() {
+            dst[c * ds + r] = src[r * ss + c];
+        }
+    }
+}
+
+/// 8×8 register transposes over the `r8 × c8` top-left part.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn blocks_avx2(src: &[f32], ss: usize, r8: usize, c8: usize, dst: &mut [f32], ds: usize) {
+    use std::arch::x86_64::*;
+    let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
+    for r0 in (0..r8).step_by(8) {
+        for c0 in (0..c8).step_by(8) {
+            let mut v = [_mm256_setzero_ps(); 8];
+            for (i, vi) in v.iter_mut().enumerate() {
+                *vi = _mm256_loadu_ps(s.add((r0 + i) * ss + c0));
+            }
+            // Classic 3-stage 8×8 transpose: interleave pairs, then quads, then 128-bit halves.
+            let t0 = _mm256_unpacklo_ps(v[0], v[1]);
+            let t1 = _mm256_unpackhi_ps(v[0], v[1]);
+            let t2 = _mm256_unpacklo_ps(v[2], v[3]);
+            let t3 = _mm256_unpackhi_ps(v[2], v[3]);
+            let t4 = _mm256_unpacklo_ps(v[4], v[5]);
+            let t5 = _mm256_unpackhi_ps(v[4], v[5]);
+            let t6 = _mm256_unpacklo_ps(v[6], v[7]);
+            let t7 = _mm256_unpackhi_ps(v[6], v[7]);
+            let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let o = [
+                _mm256_permute2f128_ps::<0x20>(u0, u4),
+                _mm256_permute2f128_ps::<0x20>(u1, u5),
+                _mm256_permute2f128_ps::<0x20>(u2, u6),
+                _mm256_permute2f128_ps::<0x20>(u3, u7),
+                _mm256_permute2f128_ps::<0x31>(u0, u4),
+                _mm256_permute2f128_ps::<0x31>(u1, u5),
+                _mm256_permute2f128_ps::<0x31>(u2, u6),
+                _mm256_permute2f128_ps::<0x31>(u3, u7),
+            ];
+            for (j, oj) in o.iter().enumerate() {
+                _mm256_storeu_ps(d.add((c0 + j) * ds + r0), *oj);
+            }
+        }
+    }
+}

@@ -1,0 +1,43 @@
+//! Property tests: the optimized kernels against the reference kernels of `dafc-ops` on random
+//! shapes and attributes, at 1 and 2 threads (AVX2 path where the CPU has it). SGA, LGA and the
+//! cost volume must be bit-identical; the others within `1e-5 · max(1, max|ref|)`.
+
+mod kernels_support;
+use kernels_support::cases::{self, run_many};
+
+const CASES: u64 = 60;
+
+#[test]
+fn sga_matches_reference_bit_exactly() {
+    run_many(cases::sga, 1000, CASES);
+}
+
+#[test]
+fn lga_matches_reference_bit_exactly() {
+    run_many(cases::lga, 2000, CASES);
+}
+
+#[test]
+fn pac_matches_reference() {
+    run_many(cases::pac, 3000, CASES);
+}
+
+#[test]
+fn dfn_matches_reference() {
+    run_many(cases::dfn, 4000, CASES);
+}
+
+#[test]
+fn sabf_matches_reference() {
+    run_many(cases::sabf, 5000, CASES);
+}
+
+#[test]
+fn corr1d_matches_reference() {
+    run_many(cases::corr1d, 6000, CASES);
+}
+
+#[test]
+fn ccv_matches_reference_bit_exactly() {
+    run_many(cases::ccv, 7000, CASES);
+}

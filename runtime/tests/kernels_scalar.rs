@@ -1,0 +1,14 @@
+//! The portable scalar path (what aarch64 runs) against the reference, by forcing it on an
+//! AVX2 machine. A separate test binary, because the switch is process-wide.
+
+mod kernels_support;
+use dafc_runtime::kernels::simd::force_scalar;
+use kernels_support::cases::{run_many, ALL};
+
+#[test]
+fn scalar_paths_match_reference() {
+    force_scalar(true);
+    for (i, (_, gen)) in ALL.iter().enumerate() {
+        run_many(*gen, 10_000 + 100 * i as u64, 25);
+    }
+}

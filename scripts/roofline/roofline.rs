@@ -1,0 +1,70 @@
+//! Tiny roofline probe for this machine (not a workspace member).
+//! Build: `rustc -O -C target-cpu=native roofline.rs && ./roofline`
+//! - STREAM triad `a = b + s*c` on 2 threads over 3×64 MiB arrays (counts 3 streams, 12 B/element;
+//!   write-allocate traffic is NOT counted, as in STREAM);
+//! - FMA peak: 2 threads × independent chains of 8-wide FMAs (2 flops per lane);
+//! - mul+add peak: the same with separate vmulps/vaddps (the SGA/LGA bit-exact kernels' bound).
+use std::time::Instant;
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fma_loop(iters: usize, sep: bool) -> f32 {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm256_set1_ps(0.0); 12];
+    let a = _mm256_set1_ps(0.999_999);
+    let b = _mm256_set1_ps(1e-7);
+    for _ in 0..iters {
+        for v in acc.iter_mut() {
+            *v = if sep { _mm256_add_ps(_mm256_mul_ps(*v, a), b) } else { _mm256_fmadd_ps(*v, a, b) };
+        }
+    }
+    let mut s = 0.0;
+    for v in acc {
+        let mut t = [0f32; 8];
+        _mm256_storeu_ps(t.as_mut_ptr(), v);
+        s += t.iter().sum::<f32>();
+    }
+    s
+}
+
+fn flops(threads: usize, sep: bool) -> f64 {
+    let iters = 200_000_000 / 12;
+    let t = Instant::now();
+    let hs: Vec<_> = (0..threads).map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) })).collect();
+    let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
+    let dt = t.elapsed().as_secs_f64();
+    std::hint::black_box(s);
+    // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
+    (threads * iters * 12 * 8 * 2) as f64 / dt / 1e9
+}
+
+fn triad(threads: usize) -> f64 {
+    let n = 16 << 20; // 16 Mi floats = 64 MiB per array
+    let mut a = vec![0f32; n];
+    let b = vec![1f32; n];
+    let c = vec![2f32; n];
+    let chunk = n / threads;
+    let mut best = 0f64;
+    for _ in 0..10 {
+        let t = Instant::now();
+        std::thread::scope(|s| {
+            for ((a, b), c) in a.chunks_mut(chunk).zip(b.chunks(chunk)).zip(c.chunks(chunk)) {
+                s.spawn(move || {
+                    for i in 0..a.len() {
+                        a[i] = b[i] + 3.0 * c[i];
+                    }
+                });
+            }
+        });
+        let dt = t.elapsed().as_secs_f64();
+        best = best.max((n * 12) as f64 / dt / 1e9);
+    }
+    std::hint::black_box(&a);
+    best
+}
+
+fn main() {
+    for th in [1, 2] {
+        println!("threads {th}: triad {:.1} GB/s, FMA peak {:.1} GFLOP/s, mul+add peak {:.1} GFLOP/s", triad(th), flops(th, false), flops(th, true));
+    }
+}
