@@ -1,10 +1,208 @@
-//! The ganet backbone and its filter variants (not built yet).
+//! GANet-deep as the DAF wrappers run it in eval (`attenStereoNet_*_ganet_deep.py` over
+//! `GANet_deep_syncbn_v2.py`): Feature to H/3 for both images, the image guidance network, the
+//! concatenation cost volume with maxdisp//3+1 planes, the optional filter on it, then the
+//! 7-SGA cost aggregation and the LGA/softmin head (ops.md §7.2, §2.5).
 
-use crate::builder::{BuildError, BuildResult, Builder};
+mod aggregation;
+
+use crate::builder::blocks::{
+    basic_conv, feature_hourglass, guidance_sg_heads, Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
+};
+use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
 use crate::ir::ValueId;
 use crate::zoo::{Filter, Settings};
+use dafc_ops::{AttrMap, DafOp};
+
+/// Registration order of the wrapper's children: GANet's own, then each filter's.
+const CHILDREN: [&str; 12] = [
+    "conv_start",
+    "conv_x",
+    "conv_y",
+    "conv_refine",
+    "bn_relu",
+    "feature",
+    "guidance",
+    "cost_agg",
+    "embednet",
+    "bifilter",
+    "dfn_generator",
+    "pacconv",
+];
+
+/// GANet-deep `Feature` (`GANet_deep_syncbn_v2.py:81-143`): [N,3,H,W] → [N,32,H/3,W/3].
+fn feature(b: &mut Builder, prefix: &str, img: ValueId, bn: BnSpec) -> BuildResult<ValueId> {
+    let p = |n: &str| join(prefix, n);
+    let x = basic_conv(
+        b,
+        &p("conv_start.0"),
+        img,
+        &ConvSpec::new(2, 3, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv_start.1"),
+        x,
+        &ConvSpec::new(2, 32, 32, 5, 3, 2),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv_start.2"),
+        x,
+        &ConvSpec::new(2, 32, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    feature_hourglass(b, prefix, x, Conv2xKind::UpGanet, bn)
+}
+
+/// GANet-deep `Guidance` (`GANet_deep_syncbn_v2.py:145-209`): the seven SGA heads and the two
+/// full-resolution LGA heads.
+fn guidance(
+    b: &mut Builder,
+    prefix: &str,
+    g_in: ValueId,
+    bn: BnSpec,
+) -> BuildResult<(SgaGuidance, [ValueId; 2])> {
+    let p = |n: &str| join(prefix, n);
+    let mark = b.param_mark();
+    let rem = basic_conv(
+        b,
+        &p("conv0"),
+        g_in,
+        &ConvSpec::new(2, 64, 16, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv1.0"),
+        rem,
+        &ConvSpec::new(2, 16, 32, 5, 3, 2),
+        false,
+        bn,
+        true,
+    )?;
+    let x = basic_conv(
+        b,
+        &p("conv1.1"),
+        x,
+        &ConvSpec::new(2, 32, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let sg = guidance_sg_heads(b, prefix, x, bn, true)?;
+    let mut lg = [rem; 2];
+    for (i, l) in lg.iter_mut().enumerate() {
+        let n = p(&format!("weight_lg{}", i + 1));
+        let y = basic_conv(
+            b,
+            &join(&n, "0"),
+            rem,
+            &ConvSpec::new(2, 16, 16, 3, 1, 1),
+            false,
+            bn,
+            true,
+        )?;
+        *l = b.conv(&join(&n, "1"), y, &ConvSpec::new(2, 16, 75, 3, 1, 1))?;
+    }
+    let mut children = GUIDANCE_CHILDREN.to_vec();
+    children.extend(["weight_lg1", "weight_lg2"]);
+    b.reorder_params(mark, prefix, &children)?;
+    Ok((sg, lg))
+}
 
 /// Build the eval graph; returns the disparity [N,H,W].
-pub fn build(_b: &mut Builder, _left: ValueId, _right: ValueId, filter: Filter, _s: &Settings) -> BuildResult<ValueId> {
-    Err(BuildError::new("ganet", format!("the ganet backbone (filter {}) is not implemented yet", filter.name())))
+pub fn build(
+    b: &mut Builder,
+    left: ValueId,
+    right: ValueId,
+    filter: Filter,
+    s: &Settings,
+) -> BuildResult<ValueId> {
+    let bn = BnSpec::default();
+    let mark = b.param_mark();
+    let rem = feature(b, "feature", left, bn)?;
+    let f_x = basic_conv(
+        b,
+        "conv_x",
+        rem,
+        &ConvSpec::new(2, 32, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let f_y = feature(b, "feature", right, bn)?;
+    let f_y = basic_conv(
+        b,
+        "conv_y",
+        f_y,
+        &ConvSpec::new(2, 32, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+
+    // guidance input: cat(image branch, ×3 upsampled refined left features) [N,64,H,W]
+    let g = basic_conv(
+        b,
+        "conv_start.0",
+        left,
+        &ConvSpec::new(2, 3, 16, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let g = basic_conv(
+        b,
+        "conv_start.1",
+        g,
+        &ConvSpec::new(2, 16, 32, 3, 1, 1),
+        false,
+        bn,
+        true,
+    )?;
+    let x1 = b.conv("conv_refine", rem, &ConvSpec::new(2, 32, 32, 3, 1, 1))?;
+    let sz = b.shape(x1).to_vec();
+    let x1 = b.resize_linear(
+        "conv_refine.upsample",
+        x1,
+        &[sz[2].mul(3), sz[3].mul(3)],
+        false,
+    )?;
+    let x1 = b.batch_norm("bn_relu.0", x1, bn)?;
+    let x1 = b.relu("bn_relu.1", x1);
+    let g_in = b.concat("guidance_input", &[g, x1], 1)?;
+    let (sg, lg) = guidance(b, "guidance", g_in, bn)?;
+
+    // `maxdisp//3 + 1` planes, following GetCostVolume (`GANet_deep_syncbn_v2.py:456`)
+    let d3 = s.max_disp / 3 + 1;
+    let ccv = DafOp::from_attributes(
+        "ConcatCostVolume",
+        &AttrMap::new()
+            .int("max_disparity", d3 as i64)
+            .int("mask_left", 0),
+    )
+    .map_err(|e| BuildError::new("cv", e.to_string()))?;
+    let cv = b.daf("cv", &ccv, &[Some(f_x), Some(f_y)])?;
+    let cv = match filter {
+        Filter::None => cv,
+        f => {
+            return Err(BuildError::new(
+                "ganet",
+                format!("the {} filter on ganet is not wired yet", f.name()),
+            ))
+        }
+    };
+    let disp = aggregation::cost_aggregation(b, "cost_agg", cv, &sg, lg, s.max_disp)?;
+    b.reorder_params(mark, "", &CHILDREN)?;
+    Ok(disp)
 }
