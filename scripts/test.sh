@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The whole test suite, as CI runs it (.ci/run calls exactly this script):
+# set-up, formatting, lints, the release build (which writes target/release/libdafc_ort.so),
+# the Rust tests (tract, the ort crate, error cases), then the Python onnxruntime tests that
+# load libdafc_ort.so. Stops at the first failing step.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*" >&2; }
+
+step "setup (venv with onnxruntime, onnx, numpy)"
+scripts/setup.sh
+
+# The ort crate loads onnxruntime at run time from here (load-dynamic).
+ORT_DYLIB_PATH="$(cat .venv/ort_dylib_path)"
+export ORT_DYLIB_PATH
+
+step "cargo fmt --check"
+cargo fmt --all --check
+
+step "cargo clippy (release, all targets, -D warnings)"
+cargo clippy --workspace --all-targets --release -- -D warnings
+
+step "cargo build --release --workspace"
+cargo build --release --workspace
+test -f target/release/libdafc_ort.so || { echo "target/release/libdafc_ort.so was not built" >&2; exit 1; }
+
+step "cargo test --release --workspace"
+cargo test --release --workspace
+
+step "Python onnxruntime with libdafc_ort.so"
+# The script prints one line per test and a final "N passed, N failed" line.
+.venv/bin/python tests/python/test_ops_ort.py --lib target/release/libdafc_ort.so
+
+printf '\nall tests passed\n' >&2
