@@ -1,1 +1,379 @@
-fn main() {}
+//! Criterion benchmarks of the optimized kernels (2 threads) against the reference kernels of
+//! `dafc-ops`, at the shapes the DAF networks use for a 256×512 input (GANet-deep SGA at
+//! 288×528), with a summary table against this machine's roofline.
+//!
+//! `cargo bench -p dafc-runtime` runs everything (a few minutes: sample size 10, short
+//! measurement times). Without `--bench` (i.e. `cargo test --benches`) only tiny smoke shapes run.
+//!
+//! The reference kernels are slow, so most are measured on a slice of the shape (fewer channels,
+//! rows or disparity planes) and scaled by the work ratio, which is exact for these ops (their
+//! cost is linear in the reduced dimension); the table says so per row.
+//!
+//! Roofline: set `DAFC_TRIAD_GBS` and `DAFC_PEAK_GFLOPS` (and `DAFC_MULADD_GFLOPS` for the
+//! bit-exact SGA/LGA, which cannot use FMA) to the values `scripts/roofline` measures; the
+//! defaults are what it measured on the 2-vCPU development machine.
+
+#[path = "../tests/kernels_support/mod.rs"]
+mod support;
+
+use criterion::Criterion;
+use dafc_ops::{DafOp, TensorView};
+use dafc_runtime::kernels::{run_into, Threads};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+use support::{attrs, l1_normalise, op, random, segments, Input, Rng};
+
+/// One benchmarked op at one shape.
+struct Bench {
+    name: &'static str,
+    op: DafOp,
+    /// inputs at the full shape, and at the shape the reference is measured on
+    full: Vec<Option<Input>>,
+    small: Vec<Option<Input>>,
+    /// full work / small work
+    scale: f64,
+    /// compulsory memory traffic (bytes) and arithmetic (flops) at the full shape
+    bytes: f64,
+    flops: f64,
+    /// true if the kernel is FMA-free by design (SGA/LGA keep the reference's mul+add order)
+    muladd: bool,
+    note: &'static str,
+}
+
+fn views(v: &[Option<Input>]) -> Vec<Option<TensorView<'_>>> {
+    v.iter().map(|i| i.as_ref().map(|i| i.view())).collect()
+}
+
+fn out_len(op: &DafOp, v: &[Option<TensorView>]) -> usize {
+    let shapes: Vec<Option<&[usize]>> = v.iter().map(|t| t.map(|t| t.shape)).collect();
+    op.infer_shape(&shapes).unwrap().iter().product()
+}
+
+fn bytes_of(v: &[Option<Input>], out: usize) -> f64 {
+    4.0 * (v.iter().flatten().map(|i| i.1.len()).sum::<usize>() + out) as f64
+}
+
+fn sga(
+    rng: &mut Rng,
+    name: &'static str,
+    c: usize,
+    d: usize,
+    h: usize,
+    w: usize,
+    c_small: usize,
+) -> Bench {
+    let mk = |rng: &mut Rng, c: usize| {
+        let mut v = vec![Some(random(rng, &[1, c, d, h, w]))];
+        for _ in 0..4 {
+            let mut g = random(rng, &[1, c, 5, h, w]);
+            l1_normalise(&mut g.1, c, 5, h * w);
+            v.push(Some(g));
+        }
+        v
+    };
+    let full = mk(rng, c);
+    let small = mk(rng, c_small);
+    let n = (c * d * h * w) as f64;
+    Bench {
+        name,
+        op: op("SemiGlobalAggregation", &attrs(&[], &[])),
+        bytes: bytes_of(&full, c * d * h * w),
+        // per element and direction 5 mul + 4 add + 1 max, plus 3 compares/selects to combine
+        flops: n * (4.0 * 10.0 + 3.0),
+        full,
+        small,
+        scale: c as f64 / c_small as f64,
+        muladd: true,
+        note: "ref on fewer channels",
+    }
+}
+
+fn benches(full_size: bool) -> Vec<Bench> {
+    let mut rng = Rng::new(42);
+    let s = |a: usize, tiny: usize| if full_size { a } else { tiny };
+    let mut v = vec![
+        sga(
+            &mut rng,
+            "sga_1x32x48x64x128",
+            s(32, 2),
+            s(48, 9),
+            s(64, 8),
+            s(128, 19),
+            s(2, 1),
+        ),
+        sga(
+            &mut rng,
+            "sga_1x48x24x32x64",
+            s(48, 2),
+            s(24, 5),
+            s(32, 6),
+            s(64, 17),
+            s(4, 1),
+        ),
+        sga(
+            &mut rng,
+            "sga_ganet_1x32x65x96x176",
+            s(32, 2),
+            s(65, 9),
+            s(96, 7),
+            s(176, 13),
+            s(1, 1),
+        ),
+    ];
+    // LGA2 on GANet's full-resolution volume.
+    {
+        let (d, h, w, hs) = (s(193, 5), s(288, 9), s(528, 21), s(16, 3));
+        let mk = |rng: &mut Rng, h: usize| {
+            let mut f = random(rng, &[1, 75, h, w]);
+            l1_normalise(&mut f.1, 1, 75, h * w);
+            vec![Some(random(rng, &[1, d, h, w])), Some(f)]
+        };
+        let full = mk(&mut rng, h);
+        let small = mk(&mut rng, hs);
+        let n = (d * h * w) as f64;
+        v.push(Bench {
+            name: "lga2_1x193x288x528",
+            op: op(
+                "LocalGuidedAggregation",
+                &attrs(&[("radius", 2), ("iterations", 2)], &[]),
+            ),
+            // per pass: read X and F, write the output
+            bytes: 2.0 * bytes_of(&full, d * h * w),
+            flops: n * 75.0 * 2.0 * 2.0,
+            full,
+            small,
+            scale: h as f64 / hs as f64,
+            muladd: true,
+            note: "ref on fewer rows",
+        });
+    }
+    let (c, d, h, w) = (s(64, 3), s(48, 3), s(64, 9), s(128, 30));
+    let (ds, hs) = (s(2, 1), s(16, 4));
+    // PAC on the 5-D cost volume with a 32-channel guide.
+    {
+        let f = s(32, 4);
+        let mk = |rng: &mut Rng, d: usize, h: usize| {
+            vec![
+                Some(random(rng, &[1, c, d, h, w])),
+                Some(Input(vec![1, f, h, w], segments(rng, 1, f, h, w, 0.3, 0.1))),
+                Some(random(rng, &[c, c, 5, 5])),
+                Some(random(rng, &[c])),
+            ]
+        };
+        let full = mk(&mut rng, d, h);
+        let small = mk(&mut rng, ds, hs);
+        v.push(Bench {
+            name: "pac_5d_1x64x48x64x128_k5d2",
+            op: op(
+                "PixelAdaptiveConv",
+                &attrs(&[("kernel_size", 5), ("dilation", 2)], &[]),
+            ),
+            bytes: bytes_of(&full, c * d * h * w),
+            flops: (c * d * h * w) as f64 * (c * 25) as f64 * 2.0,
+            full,
+            small,
+            scale: (d * h) as f64 / (ds * hs) as f64,
+            muladd: false,
+            note: "ref on 2 slices x 16 rows",
+        });
+    }
+    // DFN and SABF on the same volume.
+    {
+        let mk = |rng: &mut Rng, h: usize| {
+            let mut fl = random(rng, &[1, 25, h, w]);
+            fl.1.iter_mut().for_each(|x| *x = x.abs());
+            l1_normalise(&mut fl.1, 1, 25, h * w);
+            vec![
+                Some(random(rng, &[1, c, d, h, w])),
+                Some(fl),
+                Some(random(rng, &[1, 1, h, w])),
+            ]
+        };
+        let full = mk(&mut rng, h);
+        let small = mk(&mut rng, hs);
+        v.push(Bench {
+            name: "dfn_5d_1x64x48x64x128_k5d2",
+            op: op(
+                "DynamicLocalFilter",
+                &attrs(&[("kernel_size", 5), ("dilation", 2)], &[]),
+            ),
+            bytes: bytes_of(&full, c * d * h * w),
+            flops: (c * d * h * w) as f64 * 25.0 * 2.0,
+            full,
+            small,
+            scale: h as f64 / hs as f64,
+            muladd: false,
+            note: "ref on fewer rows",
+        });
+        let f = s(64, 4);
+        let mk = |rng: &mut Rng, h: usize| {
+            vec![
+                Some(random(rng, &[1, c, d, h, w])),
+                Some(Input(
+                    vec![1, f, h, w],
+                    segments(rng, 1, f, h, w, 0.05, 0.02),
+                )),
+            ]
+        };
+        let full = mk(&mut rng, h);
+        let small = mk(&mut rng, hs);
+        v.push(Bench {
+            name: "sabf_5d_1x64x48x64x128_s05d2",
+            op: op(
+                "SegAwareBilateralFilter",
+                &attrs(&[("dilation", 2)], &[("sigma_s", 0.5), ("sigma_r", 0.1)]),
+            ),
+            bytes: bytes_of(&full, c * d * h * w),
+            // filter + the weights (25 taps × F channels × 3 flops per pixel)
+            flops: (c * d * h * w) as f64 * 25.0 * 2.0 + (h * w * 25 * f * 3) as f64,
+            full,
+            small,
+            scale: h as f64 / hs as f64,
+            muladd: false,
+            note: "ref on fewer rows",
+        });
+    }
+    // DispNetC correlation and the PSMNet/GCNet concat volume at H/4.
+    {
+        let (c, dm) = (s(128, 5), s(48, 11));
+        let full = vec![
+            Some(random(&mut rng, &[1, c, h, w])),
+            Some(random(&mut rng, &[1, c, h, w])),
+        ];
+        let small = vec![
+            Some(random(&mut rng, &[1, c, h, w])),
+            Some(random(&mut rng, &[1, c, h, w])),
+        ];
+        let pairs: usize = (0..dm).map(|d| w.saturating_sub(d)).sum::<usize>() * h;
+        v.push(Bench {
+            name: "corr1d_1x128x64x128_d48",
+            op: op(
+                "Correlation1D",
+                &attrs(&[("max_disparity", dm as i64)], &[]),
+            ),
+            bytes: bytes_of(&full, dm * h * w),
+            flops: (pairs * c * 2) as f64,
+            full,
+            small,
+            scale: 1.0,
+            muladd: false,
+            note: "ref at the full shape",
+        });
+        let c = s(32, 3);
+        let full = vec![
+            Some(random(&mut rng, &[1, c, h, w])),
+            Some(random(&mut rng, &[1, c, h, w])),
+        ];
+        let small = vec![
+            Some(random(&mut rng, &[1, c, h, w])),
+            Some(random(&mut rng, &[1, c, h, w])),
+        ];
+        v.push(Bench {
+            name: "ccv_1x32x64x128_d48",
+            op: op(
+                "ConcatCostVolume",
+                &attrs(&[("max_disparity", dm as i64), ("mask_left", 0)], &[]),
+            ),
+            bytes: bytes_of(&full, 2 * c * dm * h * w),
+            flops: 0.0,
+            full,
+            small,
+            scale: 1.0,
+            muladd: false,
+            note: "ref at the full shape",
+        });
+    }
+    v
+}
+
+/// Per-iteration times recorded by the benchmark closures: (id, seconds).
+static TIMES: Mutex<Vec<(String, f64)>> = Mutex::new(Vec::new());
+
+/// Benchmark `f` under criterion while recording each sample's time per iteration.
+fn measure(c: &mut Criterion, group: &str, id: &str, mut f: impl FnMut()) {
+    let key = format!("{group}/{id}");
+    c.benchmark_group(group).bench_function(id, |b| {
+        b.iter_custom(|iters| {
+            let t = Instant::now();
+            for _ in 0..iters {
+                f();
+            }
+            let el = t.elapsed();
+            TIMES
+                .lock()
+                .unwrap()
+                .push((key.clone(), el.as_secs_f64() / iters as f64));
+            el
+        })
+    });
+}
+
+fn median(key: &str) -> f64 {
+    let mut v: Vec<f64> = TIMES
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k == key)
+        .map(|(_, t)| *t)
+        .collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn env_f64(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+fn main() {
+    let full_size = std::env::args().any(|a| a == "--bench");
+    let mut c = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2))
+        .configure_from_args();
+    let all = benches(full_size);
+    for b in &all {
+        let (fv, sv) = (views(&b.full), views(&b.small));
+        let mut out = vec![0.0f32; out_len(&b.op, &fv)];
+        measure(&mut c, b.name, "optimized_2t", || {
+            run_into(&b.op, &fv, &mut out, Threads(2)).unwrap()
+        });
+        drop(out);
+        measure(&mut c, b.name, "reference", || {
+            std::hint::black_box(b.op.reference(&sv).unwrap());
+        });
+    }
+    c.final_summary();
+    if !full_size {
+        return;
+    }
+    let (bw, fma, muladd) = (
+        env_f64("DAFC_TRIAD_GBS", 17.9),
+        env_f64("DAFC_PEAK_GFLOPS", 47.3),
+        env_f64("DAFC_MULADD_GFLOPS", 47.1),
+    );
+    println!("\nroofline: {bw} GB/s (triad, 2 threads), {fma} GFLOP/s FMA peak, {muladd} GFLOP/s mul+add peak");
+    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | % of roofline | reference measured |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|");
+    for b in &all {
+        let t = median(&format!("{}/optimized_2t", b.name));
+        let r = median(&format!("{}/reference", b.name)) * b.scale;
+        let peak = if b.muladd { muladd } else { fma };
+        let bound = (b.bytes / (bw * 1e9)).max(b.flops / (peak * 1e9));
+        println!(
+            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {:.0}% | {} |",
+            b.name,
+            t * 1e3,
+            r * 1e3,
+            r / t,
+            b.bytes / t / 1e9,
+            b.flops / t / 1e9,
+            bound * 1e3,
+            100.0 * bound / t,
+            b.note
+        );
+    }
+}

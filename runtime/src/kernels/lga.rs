@@ -20,6 +20,9 @@ use super::Threads;
 
 /// Pixels per segment of a row (see the module docs).
 const SEGMENT: usize = 64;
+/// Disparities computed together: 8 independent accumulation chains hide the add latency and
+/// share each filter load.
+const DGROUP: usize = 8;
 
 /// `shape` = [N,D,H,W] of `x` and `out`; `f` [N,3(2r+1)²,H,W].
 pub fn run(
@@ -67,23 +70,41 @@ fn pass(
     pool::for_each_index(
         threads,
         n * h,
-        || (),
-        |_, item| {
+        || vec![0.0f32; taps * SEGMENT],
+        |fseg, item| {
             let (ni, y) = (item / h, item % h);
             let g = Geometry { d, h, w, r: radius };
             let xs = &src[ni * vol..(ni + 1) * vol];
             let fs = &f[ni * taps * hw..(ni + 1) * taps * hw];
             for x0 in (0..w).step_by(SEGMENT) {
                 let x1 = (x0 + SEGMENT).min(w);
-                for dd in 0..d {
-                    // SAFETY: item (ni, y) is the only one writing row y of volume ni; each
-                    // window is one row segment of one disparity plane and is dropped at once.
-                    let o = unsafe { shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0) };
-                    row_segment(&g, xs, fs, dd, y, x0, o, avx);
+                // The segment's filter taps, packed: the planes of F are H·W apart, which maps
+                // all 3(2r+1)² rows onto a few cache sets; packed they share L1 peacefully.
+                for j in 0..taps {
+                    let src = j * hw + y * w;
+                    fseg[j * SEGMENT..j * SEGMENT + x1 - x0]
+                        .copy_from_slice(&fs[src + x0..src + x1]);
+                }
+                let fr = FRow { buf: fseg, x0 };
+                for d0 in (0..d).step_by(DGROUP) {
+                    let dg = DGROUP.min(d - d0);
+                    // SAFETY: item (ni, y) is the only one writing row y of volume ni; the
+                    // windows are row segments of distinct disparity planes (disjoint) and are
+                    // dropped before the next group.
+                    let mut outs: Vec<&mut [f32]> = (d0..d0 + dg)
+                        .map(|dd| unsafe { shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0) })
+                        .collect();
+                    row_segment(&g, xs, &fr, d0, y, x0, &mut outs, avx);
                 }
             }
         },
     );
+}
+
+/// The filter taps of one row segment: tap j of pixel xi is `buf[j·SEGMENT + xi − x0]`.
+struct FRow<'a> {
+    buf: &'a [f32],
+    x0: usize,
 }
 
 struct Geometry {
@@ -93,35 +114,45 @@ struct Geometry {
     r: usize,
 }
 
-/// Output pixels `x0 .. x0 + o.len()` of row y, disparity dd.
+/// Output pixels `x0 .. x0 + outs[i].len()` of row y for disparities `d0 + i`.
 #[allow(clippy::too_many_arguments)]
 fn row_segment(
     g: &Geometry,
     x: &[f32],
-    f: &[f32],
-    dd: usize,
+    f: &FRow,
+    d0: usize,
     y: usize,
     x0: usize,
-    o: &mut [f32],
+    outs: &mut [&mut [f32]],
     avx: bool,
 ) {
-    let x1 = x0 + o.len();
+    let x1 = x0 + outs[0].len();
     // Vector chunks need all horizontal taps inside: x − r ≥ 0 and x + 7 + r < W.
     let (lo, hi) = (g.r.max(x0).min(x1), (g.w - g.r.min(g.w)).min(x1));
     let mut vec_end = lo;
     #[cfg(target_arch = "x86_64")]
     if avx && hi > lo {
-        // SAFETY: AVX2 present; [lo, end) keeps every tap x ± r inside the row (see callee).
-        vec_end = unsafe { chunks_avx2(g, x, f, dd, y, lo, hi, &mut o[lo - x0..]) };
+        // SAFETY: AVX2 present; [lo, hi) keeps every tap x ± r inside the row (see callee).
+        if outs.len() == DGROUP {
+            vec_end = unsafe { chunks_avx2::<DGROUP>(g, x, f, d0, y, lo, hi, x0, outs) };
+        } else {
+            for (i, o) in outs.iter_mut().enumerate() {
+                vec_end = unsafe {
+                    chunks_avx2::<1>(g, x, f, d0 + i, y, lo, hi, x0, std::slice::from_mut(o))
+                };
+            }
+        }
     }
     let _ = avx;
-    for xi in (x0..lo).chain(vec_end..x1) {
-        o[xi - x0] = element(g, x, f, dd, y, xi);
+    for (i, o) in outs.iter_mut().enumerate() {
+        for xi in (x0..lo).chain(vec_end..x1) {
+            o[xi - x0] = element(g, x, f, d0 + i, y, xi);
+        }
     }
 }
 
 /// One output element, exactly as the reference.
-fn element(g: &Geometry, x: &[f32], f: &[f32], dd: usize, y: usize, xi: usize) -> f32 {
+fn element(g: &Geometry, x: &[f32], f: &FRow, dd: usize, y: usize, xi: usize) -> f32 {
     let (hw, r) = (g.h * g.w, g.r as isize);
     let s = 2 * g.r + 1;
     let centre = x[dd * hw + y * g.w + xi];
@@ -144,7 +175,7 @@ fn element(g: &Geometry, x: &[f32], f: &[f32], dd: usize, y: usize, xi: usize) -
                 } else {
                     centre
                 };
-                acc += v * f[j * hw + y * g.w + xi];
+                acc += v * f.buf[j * SEGMENT + xi - f.x0];
                 j += 1;
             }
         }
@@ -153,64 +184,81 @@ fn element(g: &Geometry, x: &[f32], f: &[f32], dd: usize, y: usize, xi: usize) -
     acc
 }
 
-/// Vector chunks of 8 pixels in `[lo, hi)` (where every horizontal tap is inside); `o[0]` is
-/// pixel `lo`. Returns the first pixel not done.
+/// Vector chunks of 8 pixels in `[lo, hi)` (where every horizontal tap is inside) for the `G`
+/// disparities `d0 ..`; `outs[i][p − x0]` is pixel p of disparity d0 + i. Returns the first
+/// pixel not done. The G disparities are G independent accumulation chains (each in the
+/// reference order) that share every filter load.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn chunks_avx2(
+unsafe fn chunks_avx2<const G: usize>(
     g: &Geometry,
     x: &[f32],
-    f: &[f32],
-    dd: usize,
+    f: &FRow,
+    d0: usize,
     y: usize,
     lo: usize,
     hi: usize,
-    o: &mut [f32],
+    x0: usize,
+    outs: &mut [&mut [f32]],
 ) -> usize {
     use std::arch::x86_64::*;
     let (hw, w, r) = (g.h * g.w, g.w, g.r);
     let s = 2 * r + 1;
     assert!(
         x.len() == g.d * hw
-            && f.len() == 3 * s * s * hw
+            && f.buf.len() == 3 * s * s * SEGMENT
+            && f.x0 == x0
+            && hi - x0 <= SEGMENT
             && lo >= r
             && hi + r <= w
-            && o.len() >= hi - lo
+            && d0 + G <= g.d
     );
-    let (xp, fp) = (x.as_ptr(), f.as_ptr());
-    let zero = _mm256_setzero_ps();
-    let mut xi = lo;
-    while xi + 8 <= hi {
-        let centre = _mm256_loadu_ps(xp.add(dd * hw + y * w + xi));
-        let mut acc = zero;
+    assert!(outs.len() == G && outs.iter().all(|o| o.len() + x0 >= hi) && lo >= x0);
+    let (xp, fp) = (x.as_ptr(), f.buf.as_ptr());
+    // Chunk starts: lo, lo + 8, …, and a last chunk ending exactly at hi (it may overlap the
+    // previous one; recomputing an element gives the same bits), so no pixel of [lo, hi) is
+    // left to the scalar path when hi − lo ≥ 8.
+    let n8 = (hi - lo) / 8;
+    let last = (hi - lo) % 8 != 0 && n8 > 0;
+    for c in 0..n8 + last as usize {
+        let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
+        let mut acc = [_mm256_setzero_ps(); G];
         let mut j = 0;
         for od in 0..3 {
-            // disparity dd + od − 1
-            let dz = (dd + od).wrapping_sub(1);
             for dy in 0..s {
                 let yy = (y + dy).wrapping_sub(r);
-                let fb = fp.add(j * hw + y * w + xi);
-                if dz < g.d && yy < g.h {
-                    let xb = xp.add(dz * hw + yy * w + xi - r);
-                    for dx in 0..s {
-                        let v = _mm256_loadu_ps(xb.add(dx));
-                        acc =
-                            _mm256_add_ps(acc, _mm256_mul_ps(v, _mm256_loadu_ps(fb.add(dx * hw))));
+                // Per disparity: where tap (od, dy, dx) reads, and the step per dx — 1 inside
+                // the volume, 0 (the centre value, for every dx) outside.
+                let mut base = [xp; G];
+                let mut step = [0usize; G];
+                for i in 0..G {
+                    let dz = (d0 + i + od).wrapping_sub(1);
+                    if dz < g.d && yy < g.h {
+                        base[i] = xp.add(dz * hw + yy * w + xi - r);
+                        step[i] = 1;
+                    } else {
+                        base[i] = xp.add((d0 + i) * hw + y * w + xi);
                     }
-                } else {
-                    for dx in 0..s {
-                        acc = _mm256_add_ps(
-                            acc,
-                            _mm256_mul_ps(centre, _mm256_loadu_ps(fb.add(dx * hw))),
-                        );
+                }
+                let fb = fp.add(j * SEGMENT + xi - x0);
+                for dx in 0..s {
+                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                    for i in 0..G {
+                        let v = _mm256_loadu_ps(base[i].add(dx * step[i]));
+                        acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
                     }
                 }
                 j += s;
             }
         }
-        _mm256_storeu_ps(o.as_mut_ptr().add(xi - lo), acc);
-        xi += 8;
+        for i in 0..G {
+            _mm256_storeu_ps(outs[i].as_mut_ptr().add(xi - x0), acc[i]);
+        }
     }
-    xi
+    if n8 > 0 {
+        hi
+    } else {
+        lo
+    }
 }

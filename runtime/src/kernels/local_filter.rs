@@ -106,7 +106,9 @@ impl LocalFilter<'_> {
         }
     }
 
-    /// The 8-pixel chunks of row `y` for all planes; returns where the scalar tail starts.
+    /// The 8-pixel chunks of row `y` for all `P` planes; returns where the scalar tail starts.
+    /// Two chunks per step: 2·P independent FMA chains (8 for a full group) cover the FMA
+    /// latency, and each weight load feeds P FMAs.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn row_avx2<const P: usize>(
@@ -120,39 +122,71 @@ impl LocalFilter<'_> {
         let (h, w, k, dil) = (self.h, self.w, self.k, self.dil);
         let (hw, ws) = (h * w, w + 2 * pad);
         let ps = (h + 2 * pad) * ws;
+        let taps = k * k;
         assert!(
             padded.len() >= (P - 1) * ps + (h + 2 * pad) * ws
                 && o.len() >= (P - 1) * hw + hw
-                && self.wts.len() >= k * k * hw
+                && self.wts.len() >= taps * hw
         );
-        // Tap (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil] with
-        // ky·dil, kx·dil ≤ 2·pad: inside the padded plane for x + 7 < w.
-        let (pp, wp, op) = (padded.as_ptr(), self.wts.as_ptr(), o.as_mut_ptr());
-        let w8 = w / 8 * 8;
-        for x in (0..w8).step_by(8) {
-            let mut acc = [_mm256_setzero_ps(); P];
-            for ky in 0..k {
-                let row = (y + ky * dil) * ws + x;
-                for kx in 0..k {
-                    let wv = _mm256_loadu_ps(wp.add((ky * k + kx) * hw + y * w + x));
-                    for (p, a) in acc.iter_mut().enumerate() {
-                        *a = _mm256_fmadd_ps(
-                            _mm256_loadu_ps(pp.add(p * ps + row + kx * dil)),
-                            wv,
-                            *a,
-                        );
-                    }
+        // Tap j = (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil]; with
+        // ky·dil, kx·dil ≤ 2·pad this is inside the padded plane for every x + 7 < w.
+        let mut toff = [0usize; 64];
+        let big = taps > toff.len();
+        let toff_vec: Vec<usize>;
+        let toff: &[usize] = if big {
+            toff_vec = (0..taps)
+                .map(|j| (j / k) * dil * ws + (j % k) * dil)
+                .collect();
+            &toff_vec
+        } else {
+            for (j, t) in toff.iter_mut().enumerate().take(taps) {
+                *t = (j / k) * dil * ws + (j % k) * dil;
+            }
+            &toff[..taps]
+        };
+        let row0 = padded.as_ptr().add(y * ws);
+        let wrow = self.wts.as_ptr().add(y * w);
+        let op = o.as_mut_ptr().add(y * w);
+        let bias = self.bias.map(|b| b.as_ptr().add(y * w));
+        let w16 = w / 16 * 16;
+        let mut x = 0;
+        while x < w16 {
+            let mut a0 = [_mm256_setzero_ps(); P];
+            let mut a1 = [_mm256_setzero_ps(); P];
+            for (j, &t) in toff.iter().enumerate() {
+                let wv0 = _mm256_loadu_ps(wrow.add(j * hw + x));
+                let wv1 = _mm256_loadu_ps(wrow.add(j * hw + x + 8));
+                for p in 0..P {
+                    let src = row0.add(p * ps + t + x);
+                    a0[p] = _mm256_fmadd_ps(_mm256_loadu_ps(src), wv0, a0[p]);
+                    a1[p] = _mm256_fmadd_ps(_mm256_loadu_ps(src.add(8)), wv1, a1[p]);
                 }
             }
-            let b = match self.bias {
-                Some(b) => _mm256_loadu_ps(b.as_ptr().add(y * w + x)),
-                None => _mm256_setzero_ps(),
+            let (b0, b1) = match bias {
+                Some(b) => (_mm256_loadu_ps(b.add(x)), _mm256_loadu_ps(b.add(x + 8))),
+                None => (_mm256_setzero_ps(), _mm256_setzero_ps()),
             };
-            for (p, a) in acc.iter().enumerate() {
-                _mm256_storeu_ps(op.add(p * hw + y * w + x), _mm256_add_ps(*a, b));
+            for p in 0..P {
+                _mm256_storeu_ps(op.add(p * hw + x), _mm256_add_ps(a0[p], b0));
+                _mm256_storeu_ps(op.add(p * hw + x + 8), _mm256_add_ps(a1[p], b1));
             }
+            x += 16;
         }
-        w8
+        if x + 8 <= w {
+            let mut a0 = [_mm256_setzero_ps(); P];
+            for (j, &t) in toff.iter().enumerate() {
+                let wv0 = _mm256_loadu_ps(wrow.add(j * hw + x));
+                for (p, a) in a0.iter_mut().enumerate() {
+                    *a = _mm256_fmadd_ps(_mm256_loadu_ps(row0.add(p * ps + t + x)), wv0, *a);
+                }
+            }
+            let b0 = bias.map_or(_mm256_setzero_ps(), |b| _mm256_loadu_ps(b.add(x)));
+            for (p, a) in a0.iter().enumerate() {
+                _mm256_storeu_ps(op.add(p * hw + x), _mm256_add_ps(*a, b0));
+            }
+            x += 8;
+        }
+        x
     }
 
     /// Bounds-checked scalar filter of one plane (only for paddings larger than the image).
