@@ -9,6 +9,9 @@ use crate::builder::blocks::{
     basic_conv, feature_hourglass, guidance_sg_heads, Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
 };
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
+use crate::filters::dfn::{dynamic_filter, filter_generator};
+use crate::filters::pac::pixel_adaptive_conv;
+use crate::filters::sabf::{bilateral_filter, embed_net};
 use crate::ir::ValueId;
 use crate::zoo::{Filter, Settings};
 use dafc_ops::{AttrMap, DafOp};
@@ -120,6 +123,13 @@ fn guidance(
     Ok((sg, lg))
 }
 
+/// `F.interpolate(x, [H//3, W//3], bilinear, align_corners=False)`: the guidance input of the
+/// SABF and DFN filters at the cost resolution (every GANet variant uses ac=False, Q13).
+fn third_image(b: &mut Builder, left: ValueId) -> BuildResult<ValueId> {
+    let (h, w) = (b.shape(left)[2], b.shape(left)[3]);
+    b.resize_linear("x_scale", left, &[h.div(3), w.div(3)], false)
+}
+
 /// Build the eval graph; returns the disparity [N,H,W].
 pub fn build(
     b: &mut Builder,
@@ -195,10 +205,24 @@ pub fn build(
     let cv = b.daf("cv", &ccv, &[Some(f_x), Some(f_y)])?;
     let cv = match filter {
         Filter::None => cv,
-        f => {
+        Filter::Sabf => {
+            // `attenStereoNet_embed_ganet_deep.py:104-123`
+            let small = third_image(b, left)?;
+            let embed = embed_net(b, "embednet", small)?;
+            bilateral_filter(b, "bifilter", cv, embed, s)?
+        }
+        Filter::Dfn => {
+            // `attenStereoNet_dfn_ganet_deep.py:119-131`
+            let small = third_image(b, left)?;
+            let f = filter_generator(b, "dfn_generator", small, s.kernel_size)?;
+            dynamic_filter(b, "dfn_layer", cv, &f, s)?
+        }
+        // guided by f_x, the left feature after conv_x (`attenStereoNet_pac_ganet_deep.py:120-143`)
+        Filter::Pac => pixel_adaptive_conv(b, "pacconv", cv, f_x, 64, 64, s)?,
+        Filter::Sga => {
             return Err(BuildError::new(
                 "ganet",
-                format!("the {} filter on ganet is not wired yet", f.name()),
+                "GANet has no DAF-SGA variant: it contains SGA and LGA already",
             ))
         }
     };

@@ -4,6 +4,9 @@
 //! three hourglasses, and softmax(+cost) regression over `max_disp` levels (Q7).
 
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
+use crate::filters::dfn::{dynamic_filter, filter_generator};
+use crate::filters::pac::pixel_adaptive_conv;
+use crate::filters::sabf::{bilateral_filter, embed_net};
 use crate::filters::sga::daf_sga;
 use crate::ir::{Dim, ValueId};
 use crate::zoo::{Filter, Settings};
@@ -197,6 +200,13 @@ const CHILDREN: [&str; 14] = [
     "bifilter",
 ];
 
+/// `F.interpolate(left, [H//4, W//4], bilinear, align_corners=True)`: the guidance input of the
+/// SABF and DFN filters at the cost resolution (no anti-aliasing, Q13).
+fn quarter_image(b: &mut Builder, left: ValueId) -> BuildResult<ValueId> {
+    let (h, w) = (b.shape(left)[2], b.shape(left)[3]);
+    b.resize_linear("left_scale", left, &[h.div(4), w.div(4)], true)
+}
+
 /// Build the eval graph; returns the disparity [N,H,W].
 pub fn build(
     b: &mut Builder,
@@ -219,12 +229,21 @@ pub fn build(
     let cost = match filter {
         Filter::None => cost,
         Filter::Sga => daf_sga(b, "sga_costAgg", cost, left, 64, s)?,
-        f => {
-            return Err(BuildError::new(
-                "psmnet",
-                format!("the {} filter on psmnet is not wired yet", f.name()),
-            ))
+        Filter::Sabf => {
+            // embedding of the left image downscaled to the cost resolution, ac=True
+            // (`attenStereoNet_embed_psm.py:62-68`)
+            let small = quarter_image(b, left)?;
+            let embed = embed_net(b, "embednet", small)?;
+            bilateral_filter(b, "bifilter", cost, embed, s)?
         }
+        Filter::Dfn => {
+            // `attenStereoNet_dfn_psm.py:79-99`
+            let small = quarter_image(b, left)?;
+            let f = filter_generator(b, "dfn_generator", small, s.kernel_size)?;
+            dynamic_filter(b, "dfn_layer", cost, &f, s)?
+        }
+        // guided by the left PSMNet feature (`attenStereoNet_pac_psm.py:82-112`, ops.md §3.4)
+        Filter::Pac => pixel_adaptive_conv(b, "pacconv", cost, fx, 64, 64, s)?,
     };
     let c3 = ConvSpec::new(3, 32, 32, 3, 1, 1);
     // dres0/dres1 are Sequential(convbn_3d, ReLU, convbn_3d[, ReLU]): convbn at .0/.2
