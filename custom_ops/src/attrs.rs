@@ -109,7 +109,9 @@ impl<'a> Attrs<'a> {
     }
 
     pub(crate) fn int(&self, name: &str) -> Result<i64, OpError> {
-        Ok(self.int_opt(name)?.expect("attribute with a static default"))
+        Ok(self
+            .int_opt(name)?
+            .expect("attribute with a static default"))
     }
 
     pub(crate) fn float(&self, name: &str) -> Result<f32, OpError> {
@@ -152,7 +154,11 @@ pub(crate) fn check_range(
         } else {
             format!("in {lo}..={hi}")
         };
-        return Err(OpError::attr(op, name, format!("= {v} is invalid: must be {range}{why}")));
+        return Err(OpError::attr(
+            op,
+            name,
+            format!("= {v} is invalid: must be {range}{why}"),
+        ));
     }
     Ok(v as usize)
 }

@@ -19,13 +19,31 @@ use crate::{DimLike, OpError, TensorView};
 pub static SCHEMA: OpSchema = OpSchema {
     op_type: "ConcatCostVolume",
     inputs: &[
-        InputSpec { name: "Left", optional: false, shape: "[N,C,H,W]" },
-        InputSpec { name: "Right", optional: false, shape: "[N,C,H,W]" },
+        InputSpec {
+            name: "Left",
+            optional: false,
+            shape: "[N,C,H,W]",
+        },
+        InputSpec {
+            name: "Right",
+            optional: false,
+            shape: "[N,C,H,W]",
+        },
     ],
     output: "[N,2C,max_disparity,H,W]",
     attributes: &[
-        AttrSpec { name: "max_disparity", kind: AttrKind::Int, default: Some(48.0), doc: "number of disparity planes D" },
-        AttrSpec { name: "mask_left", kind: AttrKind::Int, default: Some(0.0), doc: "1: also zero the left half where x < d" },
+        AttrSpec {
+            name: "max_disparity",
+            kind: AttrKind::Int,
+            default: Some(48.0),
+            doc: "number of disparity planes D",
+        },
+        AttrSpec {
+            name: "mask_left",
+            kind: AttrKind::Int,
+            default: Some(0.0),
+            doc: "1: also zero the left half where x < d",
+        },
     ],
     doc: "Concatenation cost volume: out[:, :C, d] = Left (zeroed for x<d only if mask_left=1), \
           out[:, C:, d, y, x] = Right[..., x-d] for x >= d, else 0.",
@@ -51,7 +69,13 @@ impl ConcatCostVolume {
         check::rank(op, "Left", l, &[4], "N,C,H,W")?;
         check::nonzero(op, "Left", l)?;
         check::shape(op, "Right", r, l)?;
-        Ok(vec![l[0].clone(), l[1].times(2), D::known(self.max_disparity), l[2].clone(), l[3].clone()])
+        Ok(vec![
+            l[0].clone(),
+            l[1].times(2),
+            D::known(self.max_disparity),
+            l[2].clone(),
+            l[3].clone(),
+        ])
     }
 
     pub fn reference(&self, l: TensorView, r: TensorView, out: &mut [f32]) {

@@ -16,11 +16,24 @@ use crate::{DimLike, OpError, TensorView};
 pub static SCHEMA: OpSchema = OpSchema {
     op_type: "Correlation1D",
     inputs: &[
-        InputSpec { name: "Left", optional: false, shape: "[N,C,H,W]" },
-        InputSpec { name: "Right", optional: false, shape: "[N,C,H,W]" },
+        InputSpec {
+            name: "Left",
+            optional: false,
+            shape: "[N,C,H,W]",
+        },
+        InputSpec {
+            name: "Right",
+            optional: false,
+            shape: "[N,C,H,W]",
+        },
     ],
     output: "[N,max_disparity,H,W]",
-    attributes: &[AttrSpec { name: "max_disparity", kind: AttrKind::Int, default: Some(48.0), doc: "number of disparities D (0..D-1)" }],
+    attributes: &[AttrSpec {
+        name: "max_disparity",
+        kind: AttrKind::Int,
+        default: Some(48.0),
+        doc: "number of disparities D (0..D-1)",
+    }],
     doc: "1-D correlation: out[n,d,y,x] = sum_c L[n,c,y,x]*R[n,c,y,x-d] for x >= d, else 0.",
 };
 
@@ -32,7 +45,9 @@ pub struct Correlation1D {
 impl Correlation1D {
     pub fn from_attributes(src: &dyn AttrSource) -> Result<Self, OpError> {
         let a = Attrs::new(&SCHEMA, src)?;
-        Ok(Correlation1D { max_disparity: a.int_in("max_disparity", 1, MAX_SIZE_ATTR, "")? })
+        Ok(Correlation1D {
+            max_disparity: a.int_in("max_disparity", 1, MAX_SIZE_ATTR, "")?,
+        })
     }
 
     pub fn infer_shape<D: DimLike>(&self, l: &[D], r: &[D]) -> Result<Vec<D>, OpError> {
@@ -40,7 +55,12 @@ impl Correlation1D {
         check::rank(op, "Left", l, &[4], "N,C,H,W")?;
         check::nonzero(op, "Left", l)?;
         check::shape(op, "Right", r, l)?;
-        Ok(vec![l[0].clone(), D::known(self.max_disparity), l[2].clone(), l[3].clone()])
+        Ok(vec![
+            l[0].clone(),
+            D::known(self.max_disparity),
+            l[2].clone(),
+            l[3].clone(),
+        ])
     }
 
     pub fn reference(&self, l: TensorView, r: TensorView, out: &mut [f32]) {

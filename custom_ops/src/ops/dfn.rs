@@ -19,16 +19,39 @@ use crate::{DimLike, OpError, TensorView};
 pub static SCHEMA: OpSchema = OpSchema {
     op_type: "DynamicLocalFilter",
     inputs: &[
-        InputSpec { name: "X", optional: false, shape: "[N,C,H,W] or [N,C,D,H,W]" },
-        InputSpec { name: "Filters", optional: false, shape: "[N,k*k,H,W]" },
-        InputSpec { name: "Bias", optional: true, shape: "[N,1,H,W]" },
+        InputSpec {
+            name: "X",
+            optional: false,
+            shape: "[N,C,H,W] or [N,C,D,H,W]",
+        },
+        InputSpec {
+            name: "Filters",
+            optional: false,
+            shape: "[N,k*k,H,W]",
+        },
+        InputSpec {
+            name: "Bias",
+            optional: true,
+            shape: "[N,1,H,W]",
+        },
     ],
     output: "same as X",
     attributes: &[
-        AttrSpec { name: "kernel_size", kind: AttrKind::Int, default: Some(5.0), doc: "k, odd" },
-        AttrSpec { name: "dilation", kind: AttrKind::Int, default: Some(2.0), doc: "spacing of the taps" },
+        AttrSpec {
+            name: "kernel_size",
+            kind: AttrKind::Int,
+            default: Some(5.0),
+            doc: "k, odd",
+        },
+        AttrSpec {
+            name: "dilation",
+            kind: AttrKind::Int,
+            default: Some(2.0),
+            doc: "spacing of the taps",
+        },
     ],
-    doc: "Dynamic local filter: out = sum_j X_j * Filters[j] + Bias, a per-pixel dilated k×k filter \
+    doc:
+        "Dynamic local filter: out = sum_j X_j * Filters[j] + Bias, a per-pixel dilated k×k filter \
           with zero padding, shared by all channels and disparity slices.",
 };
 
@@ -45,26 +68,49 @@ impl DynamicLocalFilter {
         if k % 2 == 0 {
             // The reference runs some even sizes with a window that has no centre tap; no model
             // uses that, and version 1 does not define it.
-            return Err(OpError::attr(SCHEMA.op_type, "kernel_size", format!("= {k} is invalid: must be odd")));
+            return Err(OpError::attr(
+                SCHEMA.op_type,
+                "kernel_size",
+                format!("= {k} is invalid: must be odd"),
+            ));
         }
-        Ok(DynamicLocalFilter { kernel_size: k, dilation: a.int_in("dilation", 1, MAX_SIZE_ATTR, "")? })
+        Ok(DynamicLocalFilter {
+            kernel_size: k,
+            dilation: a.int_in("dilation", 1, MAX_SIZE_ATTR, "")?,
+        })
     }
 
-    pub fn infer_shape<D: DimLike>(&self, x: &[D], filters: &[D], bias: Option<&[D]>) -> Result<Vec<D>, OpError> {
+    pub fn infer_shape<D: DimLike>(
+        &self,
+        x: &[D],
+        filters: &[D],
+        bias: Option<&[D]>,
+    ) -> Result<Vec<D>, OpError> {
         let op = SCHEMA.op_type;
         check::rank(op, "X", x, &[4, 5], "N,C,H,W or N,C,D,H,W")?;
         check::nonzero(op, "X", x)?;
         let r = x.len();
         let (hh, ww) = (x[r - 2].clone(), x[r - 1].clone());
         let kk = D::known(self.kernel_size * self.kernel_size);
-        check::shape(op, "Filters", filters, &[x[0].clone(), kk, hh.clone(), ww.clone()])?;
+        check::shape(
+            op,
+            "Filters",
+            filters,
+            &[x[0].clone(), kk, hh.clone(), ww.clone()],
+        )?;
         if let Some(b) = bias {
             check::shape(op, "Bias", b, &[x[0].clone(), D::known(1), hh, ww])?;
         }
         Ok(x.to_vec())
     }
 
-    pub fn reference(&self, x: TensorView, filters: TensorView, bias: Option<TensorView>, out: &mut [f32]) {
+    pub fn reference(
+        &self,
+        x: TensorView,
+        filters: TensorView,
+        bias: Option<TensorView>,
+        out: &mut [f32],
+    ) {
         let k = self.kernel_size;
         let r = x.shape.len();
         let (n, c) = (x.shape[0], x.shape[1]);
@@ -80,9 +126,11 @@ impl DynamicLocalFilter {
                         let mut acc = 0.0f32;
                         for (ky, &oy) in offs.iter().enumerate() {
                             for (kx, &ox) in offs.iter().enumerate() {
-                                if let (Some(yy), Some(xc)) = (inside(y, oy, h), inside(xx, ox, w)) {
+                                if let (Some(yy), Some(xc)) = (inside(y, oy, h), inside(xx, ox, w))
+                                {
                                     let j = ky * k + kx;
-                                    acc += x.data[base + yy * w + xc] * filters.data[(ni * k * k + j) * hw + y * w + xx];
+                                    acc += x.data[base + yy * w + xc]
+                                        * filters.data[(ni * k * k + j) * hw + y * w + xx];
                                 }
                             }
                         }

@@ -58,7 +58,17 @@ impl LocalGuidedAggregation {
         let op = SCHEMA.op_type;
         check::rank(op, "X", x, &[4], "N,D,H,W")?;
         check::nonzero(op, "X", x)?;
-        check::shape(op, "F", f, &[x[0].clone(), D::known(self.taps()), x[2].clone(), x[3].clone()])?;
+        check::shape(
+            op,
+            "F",
+            f,
+            &[
+                x[0].clone(),
+                D::known(self.taps()),
+                x[2].clone(),
+                x[3].clone(),
+            ],
+        )?;
         Ok(x.to_vec())
     }
 
@@ -88,9 +98,17 @@ impl LocalGuidedAggregation {
                     for od in -1isize..=1 {
                         for dy in -r..=r {
                             for dx in -r..=r {
-                                let j = ((od + 1) as usize * s + (dy + r) as usize) * s + (dx + r) as usize;
-                                let (dd, yy, xc) = (di as isize + od, y as isize + dy, xx as isize + dx);
-                                let v = if dd >= 0 && (dd as usize) < d && yy >= 0 && (yy as usize) < h && xc >= 0 && (xc as usize) < w {
+                                let j = ((od + 1) as usize * s + (dy + r) as usize) * s
+                                    + (dx + r) as usize;
+                                let (dd, yy, xc) =
+                                    (di as isize + od, y as isize + dy, xx as isize + dx);
+                                let v = if dd >= 0
+                                    && (dd as usize) < d
+                                    && yy >= 0
+                                    && (yy as usize) < h
+                                    && xc >= 0
+                                    && (xc as usize) < w
+                                {
                                     x[dd as usize * hw + yy as usize * w + xc as usize]
                                 } else {
                                     centre
@@ -105,4 +123,3 @@ impl LocalGuidedAggregation {
         }
     }
 }
-

@@ -64,17 +64,32 @@ impl PixelAdaptiveConv {
                 format!("= {padding} is not supported: version 1 requires 'same' padding dilation*(kernel_size-1)/2 = {same}"),
             ));
         }
-        Ok(PixelAdaptiveConv { kernel_size: k, dilation, padding })
+        Ok(PixelAdaptiveConv {
+            kernel_size: k,
+            dilation,
+            padding,
+        })
     }
 
-    pub fn infer_shape<D: DimLike>(&self, x: &[D], guide: &[D], w: &[D], b: Option<&[D]>) -> Result<Vec<D>, OpError> {
+    pub fn infer_shape<D: DimLike>(
+        &self,
+        x: &[D],
+        guide: &[D],
+        w: &[D],
+        b: Option<&[D]>,
+    ) -> Result<Vec<D>, OpError> {
         let op = SCHEMA.op_type;
         check::rank(op, "X", x, &[4, 5], "N,Cin,H,W or N,Cin,D,H,W")?;
         check::nonzero(op, "X", x)?;
         let r = x.len();
         let (hh, ww) = (x[r - 2].clone(), x[r - 1].clone());
         check::rank(op, "Guide", guide, &[4], "N,F,H,W")?;
-        check::shape(op, "Guide", guide, &[x[0].clone(), guide[1].clone(), hh, ww])?;
+        check::shape(
+            op,
+            "Guide",
+            guide,
+            &[x[0].clone(), guide[1].clone(), hh, ww],
+        )?;
         check::nonzero(op, "Guide", guide)?;
         check::rank(op, "W", w, &[4], "Cout,Cin,k,k")?;
         let k = D::known(self.kernel_size);
@@ -87,7 +102,14 @@ impl PixelAdaptiveConv {
         Ok(out)
     }
 
-    pub fn reference(&self, x: TensorView, guide: TensorView, wt: TensorView, b: Option<TensorView>, out: &mut [f32]) {
+    pub fn reference(
+        &self,
+        x: TensorView,
+        guide: TensorView,
+        wt: TensorView,
+        b: Option<TensorView>,
+        out: &mut [f32],
+    ) {
         let k = self.kernel_size;
         let r = x.shape.len();
         let (n, cin) = (x.shape[0], x.shape[1]);
@@ -120,9 +142,14 @@ impl PixelAdaptiveConv {
                             for c in 0..cin {
                                 for (ky, &oy) in offs.iter().enumerate() {
                                     for (kx, &ox) in offs.iter().enumerate() {
-                                        if let (Some(yy), Some(xc)) = (inside(y, oy, h), inside(xx, ox, w)) {
-                                            let xv = x.data[((ni * cin + c) * dd + di) * hw + yy * w + xc];
-                                            acc += wt.data[((o * cin + c) * k + ky) * k + kx] * kern[ky * k + kx] * xv;
+                                        if let (Some(yy), Some(xc)) =
+                                            (inside(y, oy, h), inside(xx, ox, w))
+                                        {
+                                            let xv = x.data
+                                                [((ni * cin + c) * dd + di) * hw + yy * w + xc];
+                                            acc += wt.data[((o * cin + c) * k + ky) * k + kx]
+                                                * kern[ky * k + kx]
+                                                * xv;
                                         }
                                     }
                                 }

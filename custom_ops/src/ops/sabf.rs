@@ -23,14 +23,37 @@ use crate::{DimLike, OpError, TensorView};
 pub static SCHEMA: OpSchema = OpSchema {
     op_type: "SegAwareBilateralFilter",
     inputs: &[
-        InputSpec { name: "X", optional: false, shape: "[N,C,H,W] or [N,C,D,H,W]" },
-        InputSpec { name: "Embedding", optional: false, shape: "[N,F,H,W]" },
+        InputSpec {
+            name: "X",
+            optional: false,
+            shape: "[N,C,H,W] or [N,C,D,H,W]",
+        },
+        InputSpec {
+            name: "Embedding",
+            optional: false,
+            shape: "[N,F,H,W]",
+        },
     ],
     output: "same as X",
     attributes: &[
-        AttrSpec { name: "sigma_s", kind: AttrKind::Float, default: Some(0.5), doc: "spatial sigma, in window-index units; sets the window k = 2*int(3*sigma_s+1)+1" },
-        AttrSpec { name: "sigma_r", kind: AttrKind::Float, default: Some(0.1), doc: "range sigma on the squared embedding distance" },
-        AttrSpec { name: "dilation", kind: AttrKind::Int, default: Some(2.0), doc: "spacing of the taps" },
+        AttrSpec {
+            name: "sigma_s",
+            kind: AttrKind::Float,
+            default: Some(0.5),
+            doc: "spatial sigma, in window-index units; sets the window k = 2*int(3*sigma_s+1)+1",
+        },
+        AttrSpec {
+            name: "sigma_r",
+            kind: AttrKind::Float,
+            default: Some(0.1),
+            doc: "range sigma on the squared embedding distance",
+        },
+        AttrSpec {
+            name: "dilation",
+            kind: AttrKind::Int,
+            default: Some(2.0),
+            doc: "spacing of the taps",
+        },
     ],
     doc: "Normalised bilateral filter with range weights from a learned embedding: \
           w_j = exp(-0.5*||e_j-e_i||^2/sigma_r^2) * exp(-0.5*(dy^2+dx^2)/sigma_s^2), \
@@ -55,12 +78,24 @@ impl SegAwareBilateralFilter {
         let sigma_r = a.float("sigma_r")?;
         // The window grows as 6σs: cap it where a kernel would stop making sense (k ≤ 61).
         if !(sigma_s > 0.0 && sigma_s <= 10.0) {
-            return Err(OpError::attr(op, "sigma_s", format!("= {sigma_s} is invalid: must be > 0 and <= 10")));
+            return Err(OpError::attr(
+                op,
+                "sigma_s",
+                format!("= {sigma_s} is invalid: must be > 0 and <= 10"),
+            ));
         }
         if !(sigma_r > 0.0 && sigma_r.is_finite()) {
-            return Err(OpError::attr(op, "sigma_r", format!("= {sigma_r} is invalid: must be > 0 and finite")));
+            return Err(OpError::attr(
+                op,
+                "sigma_r",
+                format!("= {sigma_r} is invalid: must be > 0 and finite"),
+            ));
         }
-        Ok(SegAwareBilateralFilter { sigma_s, sigma_r, dilation: a.int_in("dilation", 1, MAX_SIZE_ATTR, "")? })
+        Ok(SegAwareBilateralFilter {
+            sigma_s,
+            sigma_r,
+            dilation: a.int_in("dilation", 1, MAX_SIZE_ATTR, "")?,
+        })
     }
 
     /// The window radius `int(3·sigma_s + 1)` (Python truncation, in f64 as the reference).
@@ -96,7 +131,17 @@ impl SegAwareBilateralFilter {
         check::nonzero(op, "X", x)?;
         let r = x.len();
         check::rank(op, "Embedding", e, &[4], "N,F,H,W")?;
-        check::shape(op, "Embedding", e, &[x[0].clone(), e[1].clone(), x[r - 2].clone(), x[r - 1].clone()])?;
+        check::shape(
+            op,
+            "Embedding",
+            e,
+            &[
+                x[0].clone(),
+                e[1].clone(),
+                x[r - 2].clone(),
+                x[r - 1].clone(),
+            ],
+        )?;
         check::nonzero(op, "Embedding", e)?;
         Ok(x.to_vec())
     }
@@ -135,7 +180,8 @@ impl SegAwareBilateralFilter {
                         let mut acc = 0.0f32;
                         for (ky, &oy) in offs.iter().enumerate() {
                             for (kx, &ox) in offs.iter().enumerate() {
-                                if let (Some(yy), Some(xc)) = (inside(y, oy, h), inside(xx, ox, w)) {
+                                if let (Some(yy), Some(xc)) = (inside(y, oy, h), inside(xx, ox, w))
+                                {
                                     acc += wts[ky * k + kx] * x.data[base + yy * w + xc];
                                 }
                             }

@@ -14,7 +14,10 @@
 //! ```
 //!
 //! summed in exactly that order (w0 … w4, separate multiply and add, as the CUDA kernel without
-//! FMA contraction). The four directions (down: rows top→bottom, up: bottom→top, right: columns
+//! FMA contraction). The sum starts from the first product, not from `0 +` it: the two differ only
+//! in the sign of a zero result, and the reference fixtures carry `−0.0` where all five products
+//! are `−0.0` (the CUDA source's `temp = 0; temp += …` would give `+0.0`; the fixtures are the
+//! truth we match). The four directions (down: rows top→bottom, up: bottom→top, right: columns
 //! left→right, left: right→left) are combined by `out = down; out = where(out < a, a, out)` for
 //! `a` = up, right, left in that order.
 
@@ -57,7 +60,12 @@ pub enum Direction {
     Left,
 }
 
-pub const DIRECTIONS: [Direction; 4] = [Direction::Down, Direction::Up, Direction::Right, Direction::Left];
+pub const DIRECTIONS: [Direction; 4] = [
+    Direction::Down,
+    Direction::Up,
+    Direction::Right,
+    Direction::Left,
+];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct SemiGlobalAggregation;
@@ -72,7 +80,13 @@ impl SemiGlobalAggregation {
         let op = SCHEMA.op_type;
         check::rank(op, "X", x, &[5], "N,C,D,H,W")?;
         check::nonzero(op, "X", x)?;
-        let expected = [x[0].clone(), x[1].clone(), D::known(TAPS), x[3].clone(), x[4].clone()];
+        let expected = [
+            x[0].clone(),
+            x[1].clone(),
+            D::known(TAPS),
+            x[3].clone(),
+            x[4].clone(),
+        ];
         for (spec, gi) in SCHEMA.inputs[1..].iter().zip(g) {
             check::shape(op, spec.name, gi, &expected)?;
         }
@@ -106,15 +120,28 @@ impl SemiGlobalAggregation {
 }
 
 /// One direction for one (n, c) slice: `x` is [D,H,W], `wt` is [5,H,W]; returns A [D,H,W].
-pub fn aggregate_direction(x: &[f32], wt: &[f32], d: usize, h: usize, w: usize, dir: Direction) -> Vec<f32> {
+pub fn aggregate_direction(
+    x: &[f32],
+    wt: &[f32],
+    d: usize,
+    h: usize,
+    w: usize,
+    dir: Direction,
+) -> Vec<f32> {
     let hw = h * w;
     let mut a = vec![0.0f32; d * hw];
     // Visit pixels so that the previous pixel of each is visited before it.
     let order: Vec<(usize, usize)> = match dir {
         Direction::Down => (0..h).flat_map(|y| (0..w).map(move |x| (y, x))).collect(),
-        Direction::Up => (0..h).rev().flat_map(|y| (0..w).map(move |x| (y, x))).collect(),
+        Direction::Up => (0..h)
+            .rev()
+            .flat_map(|y| (0..w).map(move |x| (y, x)))
+            .collect(),
         Direction::Right => (0..w).flat_map(|x| (0..h).map(move |y| (y, x))).collect(),
-        Direction::Left => (0..w).rev().flat_map(|x| (0..h).map(move |y| (y, x))).collect(),
+        Direction::Left => (0..w)
+            .rev()
+            .flat_map(|x| (0..h).map(move |y| (y, x)))
+            .collect(),
     };
     for (y, xx) in order {
         let p = y * w + xx;
@@ -129,8 +156,8 @@ pub fn aggregate_direction(x: &[f32], wt: &[f32], d: usize, h: usize, w: usize, 
             None => {
                 for di in 0..d {
                     let c = x[di * hw + p];
-                    let mut t = 0.0f32;
-                    for wj in wv {
+                    let mut t = c * wv[0];
+                    for wj in &wv[1..] {
                         t += c * wj;
                     }
                     a[di * hw + p] = t;
@@ -150,8 +177,7 @@ pub fn aggregate_direction(x: &[f32], wt: &[f32], d: usize, h: usize, w: usize, 
                     let t1 = a[di * hw + q];
                     let t2 = if di >= 1 { a[(di - 1) * hw + q] } else { c };
                     let t3 = if di + 1 < d { a[(di + 1) * hw + q] } else { c };
-                    let mut t = 0.0f32;
-                    t += c * wv[0];
+                    let mut t = c * wv[0];
                     t += t1 * wv[1];
                     t += t2 * wv[2];
                     t += t3 * wv[3];

@@ -42,12 +42,20 @@ fn gcd(a: usize, b: usize) -> usize {
 
 impl Dim {
     pub fn sym(sym: Symbol) -> Dim {
-        Dim::Scaled { sym, num: 1, den: 1 }
+        Dim::Scaled {
+            sym,
+            num: 1,
+            den: 1,
+        }
     }
 
     fn scaled(sym: Symbol, num: usize, den: usize) -> Dim {
         let g = gcd(num, den).max(1);
-        Dim::Scaled { sym, num: num / g, den: den / g }
+        Dim::Scaled {
+            sym,
+            num: num / g,
+            den: den / g,
+        }
     }
 
     pub fn known(&self) -> Option<usize> {
@@ -58,6 +66,7 @@ impl Dim {
     }
 
     /// `self · k`.
+    #[allow(clippy::should_implement_trait)] // by a usize, not Dim·Dim: not std::ops::Mul's shape
     pub fn mul(self, k: usize) -> Dim {
         match self {
             Dim::Known(n) => Dim::Known(n * k),
@@ -66,6 +75,7 @@ impl Dim {
     }
 
     /// `self / k`, exact for symbolic dims (the size rule guarantees divisibility), floor for numbers.
+    #[allow(clippy::should_implement_trait)] // floor on numbers, exact on symbols: not plain division
     pub fn div(self, k: usize) -> Dim {
         match self {
             Dim::Known(n) => Dim::Known(n / k),
@@ -76,10 +86,18 @@ impl Dim {
     /// The output length of a strided window op (conv, pool) over this length.
     /// Symbolic lengths are assumed divisible by the stride; `None` if the op is not a plain
     /// `len/stride` (or `len·stride` for transposed) map on symbolic lengths.
-    pub fn window_out(self, k: usize, stride: usize, pad_total: usize, dilation: usize) -> Option<Dim> {
+    pub fn window_out(
+        self,
+        k: usize,
+        stride: usize,
+        pad_total: usize,
+        dilation: usize,
+    ) -> Option<Dim> {
         let span = dilation * (k - 1) + 1;
         match self {
-            Dim::Known(n) => (n + pad_total).checked_sub(span).map(|v| Dim::Known(v / stride + 1)),
+            Dim::Known(n) => (n + pad_total)
+                .checked_sub(span)
+                .map(|v| Dim::Known(v / stride + 1)),
             Dim::Scaled { .. } => {
                 // out = (L + pad − span)/s + 1 = L/s  iff  −s ≤ pad − span < 0  (L divisible by s)
                 let excess = pad_total as isize - span as isize;
@@ -89,12 +107,23 @@ impl Dim {
     }
 
     /// The output length of a transposed conv: `(L−1)·s − pad_total + dil·(k−1) + out_pad + 1`.
-    pub fn transposed_out(self, k: usize, stride: usize, pad_total: usize, dilation: usize, out_pad: usize) -> Option<Dim> {
+    pub fn transposed_out(
+        self,
+        k: usize,
+        stride: usize,
+        pad_total: usize,
+        dilation: usize,
+        out_pad: usize,
+    ) -> Option<Dim> {
         match self {
-            Dim::Known(n) => ((n - 1) * stride + dilation * (k - 1) + out_pad + 1).checked_sub(pad_total).map(Dim::Known),
+            Dim::Known(n) => ((n - 1) * stride + dilation * (k - 1) + out_pad + 1)
+                .checked_sub(pad_total)
+                .map(Dim::Known),
             Dim::Scaled { .. } => {
                 // = L·s  iff  dil·(k−1) + out_pad + 1 − pad_total − s == 0
-                let rest = (dilation * (k - 1) + out_pad + 1) as isize - pad_total as isize - stride as isize;
+                let rest = (dilation * (k - 1) + out_pad + 1) as isize
+                    - pad_total as isize
+                    - stride as isize;
                 (rest == 0).then(|| self.mul(stride))
             }
         }
@@ -105,7 +134,11 @@ impl fmt::Display for Dim {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Dim::Known(n) => write!(f, "{n}"),
-            Dim::Scaled { sym, num: 1, den: 1 } => f.write_str(sym.name()),
+            Dim::Scaled {
+                sym,
+                num: 1,
+                den: 1,
+            } => f.write_str(sym.name()),
             Dim::Scaled { sym, num, den: 1 } => write!(f, "{num}*{}", sym.name()),
             Dim::Scaled { sym, num: 1, den } => write!(f, "{}/{den}", sym.name()),
             Dim::Scaled { sym, num, den } => write!(f, "{num}*{}/{den}", sym.name()),
@@ -147,6 +180,9 @@ mod tests {
         assert_eq!(h.div(2).transposed_out(4, 2, 2, 1, 0), Some(h));
         assert_eq!(h.div(2).transposed_out(3, 2, 2, 1, 1), Some(h));
         assert_eq!(Dim::Known(10).window_out(3, 2, 2, 1), Some(Dim::Known(5)));
-        assert_eq!(Dim::Known(5).transposed_out(3, 2, 2, 1, 1), Some(Dim::Known(10)));
+        assert_eq!(
+            Dim::Known(5).transposed_out(3, 2, 2, 1, 1),
+            Some(Dim::Known(10))
+        );
     }
 }

@@ -146,7 +146,12 @@ impl Graph {
     pub fn learnable_count(&self) -> usize {
         self.params
             .iter()
-            .filter(|p| matches!(p.role, ParamRole::Weight | ParamRole::Bias | ParamRole::BnWeight | ParamRole::BnBias))
+            .filter(|p| {
+                matches!(
+                    p.role,
+                    ParamRole::Weight | ParamRole::Bias | ParamRole::BnWeight | ParamRole::BnBias
+                )
+            })
             .map(|p| p.shape.iter().product::<usize>())
             .sum()
     }
@@ -158,7 +163,11 @@ impl Graph {
 
     /// How many node inputs and graph outputs read `v`.
     pub fn use_count(&self, v: ValueId) -> usize {
-        self.nodes.iter().flat_map(|n| &n.inputs).filter(|i| **i == Some(v)).count()
+        self.nodes
+            .iter()
+            .flat_map(|n| &n.inputs)
+            .filter(|i| **i == Some(v))
+            .count()
             + self.outputs.iter().filter(|o| **o == v).count()
     }
 }
