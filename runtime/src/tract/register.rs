@@ -73,11 +73,12 @@ fn build(
             spec.name
         );
     }
+    // All cores unless told otherwise: `Session` and `set_threads` adjust it after optimisation.
     let typed = DafTractOp {
         node: label,
         op,
         present,
-        threads: Threads(1),
+        threads: Threads::default(),
     };
     Ok((expand(DafInference(typed)), vec![]))
 }
