@@ -119,13 +119,15 @@ fn read_entry_if_present(
     }
     *budget -= size as usize;
     let mut out = Vec::with_capacity(size as usize);
+    // One byte past the claimed size, so that the reader reaches the entry's end, where it
+    // checks the CRC (and so that an entry longer than it claims is noticed).
     (&mut f)
-        .take(size)
+        .take(size + 1)
         .read_to_end(&mut out)
         .map_err(|e| bad(format!("cannot be read (truncated or corrupt): {e}")))?;
     if out.len() as u64 != size {
         return Err(bad(format!(
-            "truncated: {} of its {size} bytes are present",
+            "{} bytes where the archive claims {size} (truncated or corrupt)",
             out.len()
         )));
     }
