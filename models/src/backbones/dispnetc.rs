@@ -8,6 +8,7 @@
 
 use crate::builder::blocks::{downscale, seq_conv_bn};
 use crate::builder::{BuildError, BuildResult, Builder, ConvSpec};
+use crate::filters::sga::daf_sga;
 use crate::filters::{dfn, pac, sabf};
 use crate::ir::ValueId;
 use crate::zoo::{Filter, Settings};
@@ -53,6 +54,7 @@ const REGISTRATION_ORDER: &[&str] = &[
     "embednet",
     "dfn_generator",
     "pacconv",
+    "sga_costAgg",
 ];
 
 /// Build the eval graph; returns the disparity [N,H,W].
@@ -63,12 +65,6 @@ pub fn build(
     filter: Filter,
     s: &Settings,
 ) -> BuildResult<ValueId> {
-    if filter == Filter::Sga {
-        return Err(BuildError::new(
-            "dispnetc",
-            "the SGA variant is built by the DAF-SGA block, not here",
-        ));
-    }
     let mark = b.param_mark();
     let corr_levels = s.max_disp / 4;
 
@@ -100,7 +96,13 @@ pub fn build(
             // disparities are the channels and get mixed (Q11)
             pac::pixel_adaptive_conv(b, "pacconv", corr, f_left, corr_levels, corr_levels, s)?
         }
-        Filter::Sga => unreachable!("rejected above"),
+        Filter::Sga => {
+            // the correlation as a 1-channel volume [N,1,D,H/4,W/4] through the DAF-SGA block,
+            // guided by the full-size left image (attenStereoNet_sga_dispnetc.py:100-107)
+            let volume = b.unsqueeze("sga_costAgg.in", corr, 1);
+            let volume = daf_sga(b, "sga_costAgg", volume, left, 1, s)?;
+            b.squeeze("sga_costAgg.out", volume, 1)?
+        }
     };
     let redir = seq_conv_bn(
         b,
@@ -247,7 +249,13 @@ mod tests {
 
     #[test]
     fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
-        for filter in [Filter::None, Filter::Sabf, Filter::Dfn, Filter::Pac] {
+        for filter in [
+            Filter::None,
+            Filter::Sabf,
+            Filter::Dfn,
+            Filter::Pac,
+            Filter::Sga,
+        ] {
             let v = Variant {
                 backbone: Backbone::DispNetC,
                 filter,

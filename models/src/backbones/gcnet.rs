@@ -5,6 +5,7 @@
 
 use crate::builder::blocks::{disparity_regression, downscale, seq_conv_bn};
 use crate::builder::{BuildError, BuildResult, Builder, ConvSpec};
+use crate::filters::sga::daf_sga;
 use crate::filters::{dfn, pac, sabf};
 use crate::ir::ValueId;
 use crate::zoo::{Filter, Settings};
@@ -37,6 +38,7 @@ const REGISTRATION_ORDER: &[&str] = &[
     "embednet",
     "dfn_generator",
     "pacconv",
+    "sga_costAgg",
 ];
 
 /// Build the eval graph; returns the disparity [N,H,W].
@@ -47,12 +49,6 @@ pub fn build(
     filter: Filter,
     s: &Settings,
 ) -> BuildResult<ValueId> {
-    if filter == Filter::Sga {
-        return Err(BuildError::new(
-            "gcnet",
-            "the SGA variant is built by the DAF-SGA block, not here",
-        ));
-    }
     let mark = b.param_mark();
     let (h, w) = (b.shape(left)[2], b.shape(left)[3]);
     // both images at H/2, bilinear align_corners=True (gcnet.py:243-244)
@@ -89,7 +85,9 @@ pub fn build(
             // guide = f_imgl, the raw conv1 feature (attenStereoNet_pac_gcnet.py:96-97)
             pac::pixel_adaptive_conv(b, "pacconv", cv, f_left, 2 * F, 2 * F, s)?
         }
-        Filter::Sga => unreachable!("rejected above"),
+        // the DAF-SGA block, guided by the full-size left image, downsample scale 4 for the
+        // quarter-size volume (attenStereoNet_sga_gcnet.py:43, 106-107)
+        Filter::Sga => daf_sga(b, "sga_costAgg", cv, left, 2 * F, s)?,
     };
 
     let cost = cost_aggregation_kendall(b, cv)?; // [N,1,maxdisp/2,H/2,W/2]
@@ -218,7 +216,13 @@ mod tests {
 
     #[test]
     fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
-        for filter in [Filter::None, Filter::Sabf, Filter::Dfn, Filter::Pac] {
+        for filter in [
+            Filter::None,
+            Filter::Sabf,
+            Filter::Dfn,
+            Filter::Pac,
+            Filter::Sga,
+        ] {
             let v = Variant {
                 backbone: Backbone::GCNet,
                 filter,
