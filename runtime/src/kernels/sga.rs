@@ -36,6 +36,9 @@ struct Scratch {
     al: Vec<f32>,
     rt: Vec<f32>,
     lt: Vec<f32>,
+    /// the max terms of the previous / current vertical-scan row, per pixel
+    m_prev: Vec<f32>,
+    m_cur: Vec<f32>,
 }
 
 impl Scratch {
@@ -49,6 +52,8 @@ impl Scratch {
             al: z(),
             rt: z(),
             lt: z(),
+            m_prev: vec![0.0; w],
+            m_cur: vec![0.0; w],
         }
     }
 }
@@ -87,19 +92,34 @@ fn slice(
     let wrow = |k: usize, y: usize| -> [&[f32]; 5] {
         std::array::from_fn(|j| &g[k][j * hw + y * w..j * hw + y * w + w])
     };
-    // Sweep 1: up (previous pixel (y+1, x)), straight into `out`.
+    // Sweep 1: up (previous pixel (y+1, x)), into `out`. The recurrence runs in two
+    // contiguous [D,W] row buffers: `out`'s rows of one image row are H·W apart (often a power
+    // of two), so the D rows would all fall into the same few cache sets.
     for (i, y) in (0..h).rev().enumerate() {
-        vertical(
-            x,
-            y,
-            w,
-            hw,
-            d,
-            (i > 0).then_some(&s.prev[..]),
-            wrow(1, y),
-            &mut s.cur,
-            avx,
-        );
+        let cur = Rows {
+            base: s.cur.as_mut_ptr(),
+            stride: w,
+        };
+        let prev = (i > 0).then_some(Rows {
+            base: s.prev.as_mut_ptr(),
+            stride: w,
+        });
+        // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
+        unsafe {
+            vertical(
+                x,
+                y,
+                w,
+                hw,
+                d,
+                prev,
+                wrow(1, y),
+                cur,
+                (&s.m_prev, &mut s.m_cur),
+                avx,
+            )
+        };
+        std::mem::swap(&mut s.m_prev, &mut s.m_cur);
         for dd in 0..d {
             out[dd * hw + y * w..dd * hw + y * w + w].copy_from_slice(&s.cur[dd * w..dd * w + w]);
         }
@@ -107,17 +127,30 @@ fn slice(
     }
     // Sweep 2: down, right, left, and the combine, row by row.
     for y in 0..h {
-        vertical(
-            x,
-            y,
-            w,
-            hw,
-            d,
-            (y > 0).then_some(&s.prev[..]),
-            wrow(0, y),
-            &mut s.cur,
-            avx,
-        );
+        let cur = Rows {
+            base: s.cur.as_mut_ptr(),
+            stride: w,
+        };
+        let prev = (y > 0).then_some(Rows {
+            base: s.prev.as_mut_ptr(),
+            stride: w,
+        });
+        // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
+        unsafe {
+            vertical(
+                x,
+                y,
+                w,
+                hw,
+                d,
+                prev,
+                wrow(0, y),
+                cur,
+                (&s.m_prev, &mut s.m_cur),
+                avx,
+            )
+        };
+        std::mem::swap(&mut s.m_prev, &mut s.m_cur);
         transpose(&x[y * w..], hw, d, w, &mut s.xt, d);
         horizontal(
             &s.xt,
@@ -177,49 +210,66 @@ fn keep_max(o: f32, a: f32) -> f32 {
     }
 }
 
-/// A vertical-scan row: `cur` [D,W] from `prev` [D,W] (None on the first row of the scan) and
-/// the input row `x[:, y, :]`.
+/// `D` rows of `W` floats: row `d` starts at `base + d·stride`.
+#[derive(Clone, Copy)]
+struct Rows {
+    base: *mut f32,
+    stride: usize,
+}
+
+impl Rows {
+    #[inline(always)]
+    unsafe fn at(self, d: usize, x: usize) -> *mut f32 {
+        self.base.add(d * self.stride + x)
+    }
+}
+
+/// A vertical-scan row: `cur` from `prev` (None on the first row of the scan) and the input row
+/// `x[:, y, :]`.
+///
+/// # Safety
+/// Every row of `cur` and `prev` is valid for `w` floats, and no `cur` row overlaps a `prev` row.
 #[allow(clippy::too_many_arguments)]
-fn vertical(
+unsafe fn vertical(
     x: &[f32],
     y: usize,
     w: usize,
     hw: usize,
     d: usize,
-    prev: Option<&[f32]>,
+    prev: Option<Rows>,
     wr: [&[f32]; 5],
-    cur: &mut [f32],
+    cur: Rows,
+    m: (&[f32], &mut [f32]),
     avx: bool,
 ) {
+    assert!(x.len() >= (d - 1) * hw + y * w + w);
     let xrow = &x[y * w..];
     let mut x0 = 0;
     #[cfg(target_arch = "x86_64")]
     if avx {
-        // SAFETY: AVX2 present; all pointers index rows of length `w` at 8-aligned-count
-        // offsets below `w / 8 * 8`, inside `xrow` (D rows of stride hw), `prev`/`cur` ([D,W])
-        // and the five weight rows.
-        x0 = unsafe { vertical_avx2(xrow, hw, w, d, prev, wr, cur) };
+        // AVX2 present; the input rows are inside `x` (asserted), the others by the contract.
+        x0 = vertical_avx2(xrow, hw, w, d, prev, wr, cur, m.0, m.1);
     }
-    let _ = avx;
+    let _ = (avx, &m);
     for xi in x0..w {
         let wv: [f32; 5] = std::array::from_fn(|j| wr[j][xi]);
         match prev {
             None => {
                 for dd in 0..d {
-                    let c = xrow[dd * hw + xi];
-                    cur[dd * w + xi] = first_elem(c, wv);
+                    *cur.at(dd, xi) = first_elem(xrow[dd * hw + xi], wv);
                 }
             }
             Some(p) => {
-                let mut m = p[xi];
+                let pv = |dd: usize| *p.at(dd, xi);
+                let mut m = pv(0);
                 for dd in 1..d {
-                    m = keep_max(m, p[dd * w + xi]);
+                    m = keep_max(m, pv(dd));
                 }
                 for dd in 0..d {
                     let c = xrow[dd * hw + xi];
-                    let t2 = if dd > 0 { p[(dd - 1) * w + xi] } else { c };
-                    let t3 = if dd + 1 < d { p[(dd + 1) * w + xi] } else { c };
-                    cur[dd * w + xi] = elem(c, p[dd * w + xi], t2, t3, m, wv);
+                    let t2 = if dd > 0 { pv(dd - 1) } else { c };
+                    let t3 = if dd + 1 < d { pv(dd + 1) } else { c };
+                    *cur.at(dd, xi) = elem(c, pv(dd), t2, t3, m, wv);
                 }
             }
         }
@@ -227,67 +277,73 @@ fn vertical(
 }
 
 /// The 8-pixel chunks of [`vertical`]; returns where the scalar tail starts.
+///
+/// The loop runs over disparities outside and pixels inside, so each input row (W contiguous
+/// floats) is read front to back once: the D rows of one image row are H·W apart in `x`,
+/// which maps them onto a few cache sets, and visiting them pixel-chunk by pixel-chunk would
+/// re-miss every line. `m_in` holds `max_d prev[d]` per pixel (from the previous row), `m_out`
+/// receives `max_d cur[d]`, accumulated as `cur` is produced.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn vertical_avx2(
     xrow: &[f32],
     hw: usize,
     w: usize,
     d: usize,
-    prev: Option<&[f32]>,
+    prev: Option<Rows>,
     wr: [&[f32]; 5],
-    cur: &mut [f32],
+    cur: Rows,
+    m_in: &[f32],
+    m_out: &mut [f32],
 ) -> usize {
     use std::arch::x86_64::*;
     let w8 = w / 8 * 8;
-    assert!(
-        xrow.len() >= (d - 1) * hw + w
-            && cur.len() >= d * w
-            && prev.is_none_or(|p| p.len() >= d * w)
-    );
-    let (xp, cp) = (xrow.as_ptr(), cur.as_mut_ptr());
-    for x0 in (0..w8).step_by(8) {
-        let wv: [__m256; 5] = std::array::from_fn(|j| _mm256_loadu_ps(wr[j].as_ptr().add(x0)));
-        match prev {
-            None => {
-                for dd in 0..d {
-                    let c = _mm256_loadu_ps(xp.add(dd * hw + x0));
-                    let mut t = _mm256_mul_ps(c, wv[0]);
-                    for &wj in &wv[1..] {
-                        t = _mm256_add_ps(t, _mm256_mul_ps(c, wj));
+    assert!(m_in.len() >= w8 && m_out.len() >= w8);
+    let (xp, mi, mo) = (xrow.as_ptr(), m_in.as_ptr(), m_out.as_mut_ptr());
+    let wp: [*const f32; 5] = std::array::from_fn(|j| wr[j].as_ptr());
+    // max_ps(candidate, m) returns m when the candidate is NaN and keeps a NaN m: the reference's
+    // argmax rule (M is NaN iff A[0] is NaN, other NaNs are ignored), whatever the order.
+    for dd in 0..d {
+        let crow = xp.add(dd * hw);
+        for x0 in (0..w8).step_by(8) {
+            let wv = |j: usize| _mm256_loadu_ps(wp[j].add(x0));
+            let c = _mm256_loadu_ps(crow.add(x0));
+            let t = match prev {
+                None => {
+                    let mut t = _mm256_mul_ps(c, wv(0));
+                    for j in 1..5 {
+                        t = _mm256_add_ps(t, _mm256_mul_ps(c, wv(j)));
                     }
-                    _mm256_storeu_ps(cp.add(dd * w + x0), t);
+                    t
                 }
-            }
-            Some(p) => {
-                let pp = p.as_ptr();
-                // max_ps(candidate, m) returns m when the candidate is NaN and keeps a NaN m:
-                // the reference's argmax rule (M is NaN iff A[0] is NaN).
-                let mut m = _mm256_loadu_ps(pp.add(x0));
-                for dd in 1..d {
-                    m = _mm256_max_ps(_mm256_loadu_ps(pp.add(dd * w + x0)), m);
-                }
-                for dd in 0..d {
-                    let c = _mm256_loadu_ps(xp.add(dd * hw + x0));
-                    let t1 = _mm256_loadu_ps(pp.add(dd * w + x0));
+                Some(p) => {
+                    let t1 = _mm256_loadu_ps(p.at(dd, x0));
                     let t2 = if dd > 0 {
-                        _mm256_loadu_ps(pp.add((dd - 1) * w + x0))
+                        _mm256_loadu_ps(p.at(dd - 1, x0))
                     } else {
                         c
                     };
                     let t3 = if dd + 1 < d {
-                        _mm256_loadu_ps(pp.add((dd + 1) * w + x0))
+                        _mm256_loadu_ps(p.at(dd + 1, x0))
                     } else {
                         c
                     };
-                    let mut t = _mm256_mul_ps(c, wv[0]);
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t1, wv[1]));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t2, wv[2]));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t3, wv[3]));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(m, wv[4]));
-                    _mm256_storeu_ps(cp.add(dd * w + x0), t);
+                    let mut t = _mm256_mul_ps(c, wv(0));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t1, wv(1)));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t2, wv(2)));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(t3, wv(3)));
+                    t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(mi.add(x0)), wv(4)));
+                    t
                 }
-            }
+            };
+            _mm256_storeu_ps(cur.at(dd, x0), t);
+            let m = if dd == 0 {
+                t
+            } else {
+                _mm256_max_ps(t, _mm256_loadu_ps(mo.add(x0)))
+            };
+            _mm256_storeu_ps(mo.add(x0), m);
         }
     }
     w8
