@@ -15,6 +15,13 @@
 //! | `Correlation1D` | [`corr1d`] | no: FMA, same channel order |
 //! | `ConcatCostVolume` | [`ccv`] | yes (data movement) |
 
+// Off x86_64 the SIMD branches are compiled out, which leaves their bookkeeping (`let mut`
+// chunk starts, the `avx` flags, the detection import) unused there; that is expected.
+#![cfg_attr(
+    not(target_arch = "x86_64"),
+    allow(unused_mut, unused_variables, unused_imports, dead_code)
+)]
+
 pub mod ccv;
 pub mod corr1d;
 pub mod dfn;
