@@ -9,12 +9,17 @@
 //! rows or disparity planes) and scaled by the work ratio, which is exact for these ops (their
 //! cost is linear in the reduced dimension); the table says so per row.
 //!
-//! Roofline: set `DAFC_TRIAD_GBS` and `DAFC_PEAK_GFLOPS` (and `DAFC_MULADD_GFLOPS` for the
-//! bit-exact SGA/LGA, which cannot use FMA) to the values `scripts/roofline` measures; the
-//! defaults are what it measured on the 2-vCPU development machine.
+//! Roofline: measured in the same run with `scripts/roofline` (STREAM triad on 2 threads, FMA
+//! peak, and mul+add peak — the bound of the bit-exact SGA/LGA kernels, which cannot use FMA),
+//! once before and once after the kernels; the table uses the better of the two. Override
+//! with `DAFC_TRIAD_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`.
 
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
+
+#[path = "../../scripts/roofline/roofline.rs"]
+#[allow(dead_code)]
+mod roofline;
 
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
@@ -329,6 +334,18 @@ fn env_f64(name: &str, default: f64) -> f64 {
 
 fn main() {
     let full_size = std::env::args().any(|a| a == "--bench");
+    let probe = || {
+        (
+            roofline::triad(2),
+            roofline::flops(2, false),
+            roofline::flops(2, true),
+        )
+    };
+    let before = if full_size {
+        probe()
+    } else {
+        (f64::NAN, f64::NAN, f64::NAN)
+    };
     let mut c = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))
@@ -350,12 +367,15 @@ fn main() {
     if !full_size {
         return;
     }
+    let after = probe();
+    println!("\nroofline probe before: {:.1} GB/s triad, {:.1} GFLOP/s FMA, {:.1} GFLOP/s mul+add (2 threads)", before.0, before.1, before.2);
+    println!("roofline probe after:  {:.1} GB/s triad, {:.1} GFLOP/s FMA, {:.1} GFLOP/s mul+add (2 threads)", after.0, after.1, after.2);
     let (bw, fma, muladd) = (
-        env_f64("DAFC_TRIAD_GBS", 17.9),
-        env_f64("DAFC_PEAK_GFLOPS", 47.3),
-        env_f64("DAFC_MULADD_GFLOPS", 47.1),
+        env_f64("DAFC_TRIAD_GBS", before.0.max(after.0)),
+        env_f64("DAFC_PEAK_GFLOPS", before.1.max(after.1)),
+        env_f64("DAFC_MULADD_GFLOPS", before.2.max(after.2)),
     );
-    println!("\nroofline: {bw} GB/s (triad, 2 threads), {fma} GFLOP/s FMA peak, {muladd} GFLOP/s mul+add peak");
+    println!("roofline used: {bw:.1} GB/s, {fma:.1} GFLOP/s FMA, {muladd:.1} GFLOP/s mul+add");
     println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | % of roofline | reference measured |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---|");
     for b in &all {

@@ -1,5 +1,6 @@
-//! Tiny roofline probe for this machine (not a workspace member).
-//! Build: `rustc -O -C target-cpu=native roofline.rs && ./roofline`
+//! Tiny roofline probe for this machine (not a workspace member; the kernel benchmarks also
+//! include this file to measure the roofline in the same run).
+//! Build: `rustc -O roofline.rs && ./roofline` (the FMA loops enable AVX2/FMA themselves).
 //! - STREAM triad `a = b + s*c` on 2 threads over 3×64 MiB arrays (counts 3 streams, 12 B/element;
 //!   write-allocate traffic is NOT counted, as in STREAM);
 //! - FMA peak: 2 threads × independent chains of 8-wide FMAs (2 flops per lane);
@@ -15,7 +16,11 @@ unsafe fn fma_loop(iters: usize, sep: bool) -> f32 {
     let b = _mm256_set1_ps(1e-7);
     for _ in 0..iters {
         for v in acc.iter_mut() {
-            *v = if sep { _mm256_add_ps(_mm256_mul_ps(*v, a), b) } else { _mm256_fmadd_ps(*v, a, b) };
+            *v = if sep {
+                _mm256_add_ps(_mm256_mul_ps(*v, a), b)
+            } else {
+                _mm256_fmadd_ps(*v, a, b)
+            };
         }
     }
     let mut s = 0.0;
@@ -27,18 +32,35 @@ unsafe fn fma_loop(iters: usize, sep: bool) -> f32 {
     s
 }
 
-fn flops(threads: usize, sep: bool) -> f64 {
-    let iters = 200_000_000 / 12;
-    let t = Instant::now();
-    let hs: Vec<_> = (0..threads).map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) })).collect();
-    let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
-    let dt = t.elapsed().as_secs_f64();
-    std::hint::black_box(s);
-    // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
-    (threads * iters * 12 * 8 * 2) as f64 / dt / 1e9
+/// GFLOP/s of `threads` threads running FMA (`sep = false`) or separate mul+add chains
+/// (NaN without AVX2+FMA).
+pub fn flops(threads: usize, sep: bool) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+            return f64::NAN;
+        }
+        let iters = 200_000_000 / 12;
+        let t = Instant::now();
+        // SAFETY: AVX2 and FMA were detected above.
+        let hs: Vec<_> = (0..threads)
+            .map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) }))
+            .collect();
+        let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
+        let dt = t.elapsed().as_secs_f64();
+        std::hint::black_box(s);
+        // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
+        (threads * iters * 12 * 8 * 2) as f64 / dt / 1e9
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (threads, sep);
+        f64::NAN
+    }
 }
 
-fn triad(threads: usize) -> f64 {
+/// Best-of-10 STREAM-triad GB/s on `threads` threads.
+pub fn triad(threads: usize) -> f64 {
     let n = 16 << 20; // 16 Mi floats = 64 MiB per array
     let mut a = vec![0f32; n];
     let b = vec![1f32; n];
@@ -48,7 +70,11 @@ fn triad(threads: usize) -> f64 {
     for _ in 0..10 {
         let t = Instant::now();
         std::thread::scope(|s| {
-            for ((a, b), c) in a.chunks_mut(chunk).zip(b.chunks(chunk)).zip(c.chunks(chunk)) {
+            for ((a, b), c) in a
+                .chunks_mut(chunk)
+                .zip(b.chunks(chunk))
+                .zip(c.chunks(chunk))
+            {
                 s.spawn(move || {
                     for i in 0..a.len() {
                         a[i] = b[i] + 3.0 * c[i];
@@ -63,8 +89,14 @@ fn triad(threads: usize) -> f64 {
     best
 }
 
+#[allow(dead_code)]
 fn main() {
     for th in [1, 2] {
-        println!("threads {th}: triad {:.1} GB/s, FMA peak {:.1} GFLOP/s, mul+add peak {:.1} GFLOP/s", triad(th), flops(th, false), flops(th, true));
+        println!(
+            "threads {th}: triad {:.1} GB/s, FMA peak {:.1} GFLOP/s, mul+add peak {:.1} GFLOP/s",
+            triad(th),
+            flops(th, false),
+            flops(th, true)
+        );
     }
 }
