@@ -6,13 +6,15 @@
 //!
 //! **Threads and memory.** One pass is parallel over (n, image row) work items; each item writes
 //! that row of every disparity plane. Inside an item the row is cut into 64-pixel segments so
-//! that the segment's filter taps (75 × 64 floats = 19 KB) stay in L1 while all D disparities
-//! stream through it. The passes are separated by a barrier (each pass is one parallel call);
+//! that the segment's filter taps, packed into a contiguous scratch (75 × 64 floats = 19 KB;
+//! in F they are H·W apart and would collide in a few cache sets), stay in L1 while all D
+//! disparities stream through them. The passes are separated by a barrier (each pass is one parallel call);
 //! they ping-pong between `out` and one scratch volume so that the last pass lands in `out`.
 //!
-//! **SIMD.** 8 neighbouring pixels per vector; four disparities share each filter-tap load
-//! (one filter load feeds four multiply-adds), the taps of an out-of-range row or disparity use
-//! the centre vector. Pixels whose horizontal taps leave the image run the scalar path.
+//! **SIMD.** 8 neighbouring pixels per vector; eight disparities are computed together, so
+//! each filter-tap load feeds eight independent multiply-add chains; the taps of an
+//! out-of-range row or disparity read the centre vector. Only the r pixels at each end of a row
+//! (whose horizontal taps leave the image) run the scalar path.
 
 use super::pool::{self, SharedOut};
 use super::simd;

@@ -1,21 +1,23 @@
 //! `SemiGlobalAggregation` (spec §1): four directional recurrences combined by a running max.
 //!
 //! **Order of operations.** Every output element is computed exactly as the reference kernel
-//! does it: `t = 0; t += c·w0; t += A[d]·w1; t += A[d−1]·w2; t += A[d+1]·w3; t += M·w4` with
+//! does it: `t = c·w0; t += A[d]·w1; t += A[d−1]·w2; t += A[d+1]·w3; t += M·w4` with
 //! separate multiplies and adds (no FMA), the max term `M` with the reference's NaN rule, and
 //! the combine `out = down; out = where(out < up, up, out); … right; … left` with a strict `<`.
 //! The result is bit-identical to `dafc_ops` (the tests compare with `==` on the bits).
 //!
 //! **Memory.** One (n, c) slice ([D,H,W], 1.5 MB at the DAF shapes) at a time per thread, in two
 //! sweeps, without materialising the four direction volumes:
-//! 1. `up` (rows bottom → top) is written straight into `out`;
-//! 2. one top → bottom sweep does, per row `y`: the `down` row (from a [D,W] row buffer that keeps
-//!    the previous row hot), the `right` and `left` scans of that row (on a transposed [W,D] copy
+//! 1. `up` (rows bottom → top) runs in two [D,W] row buffers (the previous row stays hot) and
+//!    each finished row is copied into `out`;
+//! 2. one top → bottom sweep does, per row `y`: the `down` row (same row buffers), the `right`
+//!    and `left` scans of that row (on a transposed [W,D] copy
 //!    of the row, so that each pixel's D-vector is contiguous), then combines down, up (from
 //!    `out`), right, left in that order into `out`.
 //!
 //! **SIMD.** Vertical scans are vectorised over W (8 pixels of a row per vector, the recurrence
-//! runs over whole rows); horizontal scans over D (the D-vector of one pixel, with the d±1 taps
+//! runs over whole rows, each input row read front to back once, the max term carried from the
+//! row that produced it); horizontal scans over D (the D-vector of one pixel, with the d±1 taps
 //! as unaligned loads); the right and left scans of a row are interleaved so that two
 //! independent dependency chains overlap. Rows/D-vectors are transposed with 8×8 register
 //! transposes.
@@ -34,8 +36,6 @@ struct Scratch {
     xt: Vec<f32>,
     ar: Vec<f32>,
     al: Vec<f32>,
-    rt: Vec<f32>,
-    lt: Vec<f32>,
     /// the max terms of the previous / current vertical-scan row, per pixel
     m_prev: Vec<f32>,
     m_cur: Vec<f32>,
@@ -50,8 +50,6 @@ impl Scratch {
             xt: z(),
             ar: z(),
             al: z(),
-            rt: z(),
-            lt: z(),
             m_prev: vec![0.0; w],
             m_cur: vec![0.0; w],
         }
@@ -104,6 +102,7 @@ fn slice(
             base: s.prev.as_mut_ptr(),
             stride: w,
         });
+        let next = (y > 0).then_some(-(w as isize));
         // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
         unsafe {
             vertical(
@@ -116,6 +115,7 @@ fn slice(
                 wrow(1, y),
                 cur,
                 (&s.m_prev, &mut s.m_cur),
+                next,
                 avx,
             )
         };
@@ -135,6 +135,7 @@ fn slice(
             base: s.prev.as_mut_ptr(),
             stride: w,
         });
+        let next = (y + 1 < h).then_some(w as isize);
         // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
         unsafe {
             vertical(
@@ -147,6 +148,7 @@ fn slice(
                 wrow(0, y),
                 cur,
                 (&s.m_prev, &mut s.m_cur),
+                next,
                 avx,
             )
         };
@@ -162,13 +164,7 @@ fn slice(
             &mut s.al,
             avx,
         );
-        transpose(&s.ar, d, w, d, &mut s.rt, w);
-        transpose(&s.al, d, w, d, &mut s.lt, w);
-        for dd in 0..d {
-            let o = &mut out[dd * hw + y * w..dd * hw + y * w + w];
-            let r = dd * w..dd * w + w;
-            combine(&s.cur[r.clone()], &s.rt[r.clone()], &s.lt[r], o, avx);
-        }
+        combine_row(&s.cur, &s.ar, &s.al, d, w, &mut out[y * w..], hw, avx);
         std::mem::swap(&mut s.prev, &mut s.cur);
     }
 }
@@ -240,6 +236,7 @@ unsafe fn vertical(
     wr: [&[f32]; 5],
     cur: Rows,
     m: (&[f32], &mut [f32]),
+    next: Option<isize>,
     avx: bool,
 ) {
     assert!(x.len() >= (d - 1) * hw + y * w + w);
@@ -248,9 +245,9 @@ unsafe fn vertical(
     #[cfg(target_arch = "x86_64")]
     if avx {
         // AVX2 present; the input rows are inside `x` (asserted), the others by the contract.
-        x0 = vertical_avx2(xrow, hw, w, d, prev, wr, cur, m.0, m.1);
+        x0 = vertical_avx2(xrow, hw, w, d, prev, wr, cur, m.0, m.1, next);
     }
-    let _ = (avx, &m);
+    let _ = (avx, &m, next);
     for xi in x0..w {
         let wv: [f32; 5] = std::array::from_fn(|j| wr[j][xi]);
         match prev {
@@ -296,6 +293,7 @@ unsafe fn vertical_avx2(
     cur: Rows,
     m_in: &[f32],
     m_out: &mut [f32],
+    next: Option<isize>,
 ) -> usize {
     use std::arch::x86_64::*;
     let w8 = w / 8 * 8;
@@ -306,6 +304,14 @@ unsafe fn vertical_avx2(
     // argmax rule (M is NaN iff A[0] is NaN, other NaNs are ignored), whatever the order.
     for dd in 0..d {
         let crow = xp.add(dd * hw);
+        // Prefetch this plane's row of the *next* image row of the scan: the rows of one image
+        // row are a plane (H·W floats) apart, too far apart for the hardware prefetchers, and
+        // an image row of work is ample lead time.
+        if let Some(off) = next {
+            for l in (0..w).step_by(16) {
+                _mm_prefetch::<_MM_HINT_T0>(crow.wrapping_offset(off).wrapping_add(l) as *const i8);
+            }
+        }
         for x0 in (0..w8).step_by(8) {
             let wv = |j: usize| _mm256_loadu_ps(wp[j].add(x0));
             let c = _mm256_loadu_ps(crow.add(x0));
@@ -441,8 +447,12 @@ unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
     out[0] = elem(c[0], prev[0], c[0], prev[1], m, wv);
     let w: [__m256; 5] = std::array::from_fn(|j| _mm256_set1_ps(wv[j]));
     let mm = _mm256_set1_ps(m);
-    let mut dd = 1;
-    while dd + 8 < d {
+    // Interior disparities 1..=D−2 in chunks of 8; the last chunk is placed to end at D−2 and
+    // may overlap the previous one (recomputing an element stores the same bits), so no
+    // interior element is left to scalar code. D ≥ 10 guarantees at least one chunk.
+    let chunks = (d - 2).div_ceil(8);
+    for k in 0..chunks {
+        let dd = if k + 1 < chunks { 1 + 8 * k } else { d - 9 };
         let cv = _mm256_loadu_ps(cp.add(dd));
         let mut t = _mm256_mul_ps(cv, w[0]);
         t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd)), w[1]));
@@ -450,48 +460,88 @@ unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
         t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd + 1)), w[3]));
         t = _mm256_add_ps(t, _mm256_mul_ps(mm, w[4]));
         _mm256_storeu_ps(op.add(dd), t);
-        dd += 8;
-    }
-    while dd + 1 < d {
-        out[dd] = elem(c[dd], prev[dd], prev[dd - 1], prev[dd + 1], m, wv);
-        dd += 1;
     }
     out[d - 1] = elem(c[d - 1], prev[d - 1], prev[d - 2], c[d - 1], m, wv);
 }
 
-/// `o = where(o < a, a, o)` for a = up (already in `out`), right, left, starting from `down`.
-fn combine(down: &[f32], rt: &[f32], lt: &[f32], out: &mut [f32], avx: bool) {
-    let w = out.len();
-    let mut x0 = 0;
+/// Row y of the output: `o = down; o = where(o < up, up, o)` (up is already in `out`), then
+/// right, then left, for every disparity. `down` is [D,W]; `ar`, `al` are [W,D] (pixel-major):
+/// they are transposed 8×8 block by block on the way, never written back.
+/// `out[dd·hw + x]` is pixel x of row y in plane dd.
+#[allow(clippy::too_many_arguments)]
+fn combine_row(
+    down: &[f32],
+    ar: &[f32],
+    al: &[f32],
+    d: usize,
+    w: usize,
+    out: &mut [f32],
+    hw: usize,
+    avx: bool,
+) {
+    assert!(
+        down.len() >= d * w
+            && ar.len() >= d * w
+            && al.len() >= d * w
+            && out.len() >= (d - 1) * hw + w
+    );
+    let (mut d8, mut w8) = (0, 0);
     #[cfg(target_arch = "x86_64")]
     if avx {
-        // SAFETY: AVX2 present; all four rows have `w` elements and chunks stay below w/8*8.
-        x0 = unsafe { combine_avx2(&down[..w], &rt[..w], &lt[..w], out) };
+        // SAFETY: AVX2 present; the blocks stay below (d/8·8, w/8·8), inside the asserted sizes.
+        unsafe { combine_avx2(down, ar, al, d, w, out, hw) };
+        (d8, w8) = (d / 8 * 8, w / 8 * 8);
     }
     let _ = avx;
-    for i in x0..w {
-        out[i] = keep_max(keep_max(keep_max(down[i], out[i]), rt[i]), lt[i]);
+    for dd in 0..d {
+        // Scalar for everything outside the [0, d8) × [0, w8) block grid.
+        let xs = if dd < d8 { w8 } else { 0 };
+        for x in xs..w {
+            let o = &mut out[dd * hw + x];
+            *o = keep_max(
+                keep_max(keep_max(down[dd * w + x], *o), ar[x * d + dd]),
+                al[x * d + dd],
+            );
+        }
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn combine_avx2(down: &[f32], rt: &[f32], lt: &[f32], out: &mut [f32]) -> usize {
+unsafe fn combine_avx2(
+    down: &[f32],
+    ar: &[f32],
+    al: &[f32],
+    d: usize,
+    w: usize,
+    out: &mut [f32],
+    hw: usize,
+) {
+    use super::transpose::t8x8;
     use std::arch::x86_64::*;
-    let w = out.len();
-    assert!(down.len() == w && rt.len() == w && lt.len() == w);
     // where(o < a, a, o): the ordered `<` is false for NaN, so a NaN `o` sticks.
     #[inline(always)]
     unsafe fn keep(o: __m256, a: __m256) -> __m256 {
         _mm256_blendv_ps(o, a, _mm256_cmp_ps::<_CMP_LT_OQ>(o, a))
     }
-    let w8 = w / 8 * 8;
-    for i in (0..w8).step_by(8) {
-        let mut o = _mm256_loadu_ps(down.as_ptr().add(i));
-        o = keep(o, _mm256_loadu_ps(out.as_ptr().add(i)));
-        o = keep(o, _mm256_loadu_ps(rt.as_ptr().add(i)));
-        o = keep(o, _mm256_loadu_ps(lt.as_ptr().add(i)));
-        _mm256_storeu_ps(out.as_mut_ptr().add(i), o);
+    let (dp, rp, lp, op) = (down.as_ptr(), ar.as_ptr(), al.as_ptr(), out.as_mut_ptr());
+    for x0 in (0..w / 8 * 8).step_by(8) {
+        for d0 in (0..d / 8 * 8).step_by(8) {
+            // rows = 8 pixels, each 8 disparities; transposed: 8 disparities, each 8 pixels
+            let r = t8x8(std::array::from_fn(|i| {
+                _mm256_loadu_ps(rp.add((x0 + i) * d + d0))
+            }));
+            let l = t8x8(std::array::from_fn(|i| {
+                _mm256_loadu_ps(lp.add((x0 + i) * d + d0))
+            }));
+            for j in 0..8 {
+                let dd = d0 + j;
+                let mut o = _mm256_loadu_ps(dp.add(dd * w + x0));
+                o = keep(o, _mm256_loadu_ps(op.add(dd * hw + x0)));
+                o = keep(o, r[j]);
+                o = keep(o, l[j]);
+                _mm256_storeu_ps(op.add(dd * hw + x0), o);
+            }
+        }
     }
-    w8
 }
