@@ -135,15 +135,16 @@ fn row_segment(
     #[cfg(target_arch = "x86_64")]
     if avx && hi > lo {
         // SAFETY: AVX2 present; [lo, hi) keeps every tap x ± r inside the row (see callee).
-        if outs.len() == DGROUP {
-            vec_end = unsafe { chunks_avx2::<DGROUP>(g, x, f, d0, y, lo, hi, x0, outs) };
-        } else {
-            for (i, o) in outs.iter_mut().enumerate() {
-                vec_end = unsafe {
-                    chunks_avx2::<1>(g, x, f, d0 + i, y, lo, hi, x0, std::slice::from_mut(o))
-                };
+        // Window widths 1, 3, 5 (radius 0..2, every model uses 2) get unrolled vector code;
+        // larger radii run the scalar path.
+        vec_end = unsafe {
+            match 2 * g.r + 1 {
+                1 => chunks::<1>(g, x, f, d0, y, lo, hi, x0, outs),
+                3 => chunks::<3>(g, x, f, d0, y, lo, hi, x0, outs),
+                5 => chunks::<5>(g, x, f, d0, y, lo, hi, x0, outs),
+                _ => lo,
             }
-        }
+        };
     }
     let _ = avx;
     for (i, o) in outs.iter_mut().enumerate() {
@@ -186,6 +187,33 @@ fn element(g: &Geometry, x: &[f32], f: &FRow, dd: usize, y: usize, xi: usize) ->
     acc
 }
 
+/// [`chunks_avx2`] for all disparities of `outs`: a full group at once, a partial one by one.
+///
+/// # Safety
+/// AVX2 and FMA must be present.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn chunks<const S: usize>(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    lo: usize,
+    hi: usize,
+    x0: usize,
+    outs: &mut [&mut [f32]],
+) -> usize {
+    if outs.len() == DGROUP {
+        return chunks_avx2::<DGROUP, S>(g, x, f, d0, y, lo, hi, x0, outs);
+    }
+    let mut end = lo;
+    for (i, o) in outs.iter_mut().enumerate() {
+        end = chunks_avx2::<1, S>(g, x, f, d0 + i, y, lo, hi, x0, std::slice::from_mut(o));
+    }
+    end
+}
+
 /// Vector chunks of 8 pixels in `[lo, hi)` (where every horizontal tap is inside) for the `G`
 /// disparities `d0 ..`; `outs[i][p − x0]` is pixel p of disparity d0 + i. Returns the first
 /// pixel not done. The G disparities are G independent accumulation chains (each in the
@@ -193,7 +221,7 @@ fn element(g: &Geometry, x: &[f32], f: &FRow, dd: usize, y: usize, xi: usize) ->
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn chunks_avx2<const G: usize>(
+unsafe fn chunks_avx2<const G: usize, const S: usize>(
     g: &Geometry,
     x: &[f32],
     f: &FRow,
@@ -206,9 +234,11 @@ unsafe fn chunks_avx2<const G: usize>(
 ) -> usize {
     use std::arch::x86_64::*;
     let (hw, w, r) = (g.h * g.w, g.w, g.r);
-    let s = 2 * r + 1;
+    // The window width is a constant so that the dx loops unroll into immediate offsets.
+    let s = S;
     assert!(
-        x.len() == g.d * hw
+        2 * r + 1 == S
+            && x.len() == g.d * hw
             && f.buf.len() == 3 * s * s * SEGMENT
             && f.x0 == x0
             && hi - x0 <= SEGMENT
@@ -244,11 +274,24 @@ unsafe fn chunks_avx2<const G: usize>(
                     }
                 }
                 let fb = fp.add(j * SEGMENT + xi - x0);
-                for dx in 0..s {
-                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
-                    for i in 0..G {
-                        let v = _mm256_loadu_ps(base[i].add(dx * step[i]));
-                        acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
+                if step.iter().all(|&st| st == 1) {
+                    // the common case: every tap row of the group is inside the volume
+                    for dx in 0..S {
+                        let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                        for i in 0..G {
+                            acc[i] = _mm256_add_ps(
+                                acc[i],
+                                _mm256_mul_ps(_mm256_loadu_ps(base[i].add(dx)), fv),
+                            );
+                        }
+                    }
+                } else {
+                    for dx in 0..S {
+                        let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                        for i in 0..G {
+                            let v = _mm256_loadu_ps(base[i].add(dx * step[i]));
+                            acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
+                        }
                     }
                 }
                 j += s;
