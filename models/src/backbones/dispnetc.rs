@@ -89,7 +89,7 @@ pub fn build(
             // filtered_correlation1D ≡ DynamicFilter(Corr1D(L, R)) (filter_corr1D.py:57-84, ops.md §8b)
             let small = downscale(b, "left_scale", left, 4, true)?;
             let f = dfn::filter_generator(b, "dfn_generator", small, s.kernel_size)?;
-            dfn::dynamic_filter(b, "corr_func", corr, &f, s)?
+            dfn::dynamic_filter(b, "corr_func.dfn", corr, &f, s)?
         }
         Filter::Pac => {
             // guide = the left conv2 feature out_x (attenStereoNet_pac_dispnetc.py:114-132); the
