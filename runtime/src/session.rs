@@ -37,6 +37,8 @@ pub enum Backend {
     Tract,
     /// onnxruntime, loaded from `ORT_DYLIB_PATH` or `.venv/ort_dylib_path` (feature `ort`).
     Ort,
+    /// onnxruntime without dafc's kernels: custom nodes run their model-local function bodies.
+    OrtFunctionBodies,
 }
 
 /// How to load a model.
@@ -74,13 +76,16 @@ impl Session {
         let inner = match options.backend {
             Backend::Tract => Inner::Tract(TractBackend::new(label, bytes, options.threads)?),
             #[cfg(feature = "ort")]
-            Backend::Ort => Inner::Ort(crate::ort::session::OrtBackend::new(
-                label,
-                bytes,
-                options.threads,
-            )?),
+            Backend::Ort | Backend::OrtFunctionBodies => {
+                Inner::Ort(crate::ort::session::OrtBackend::new(
+                    label,
+                    bytes,
+                    options.threads,
+                    options.backend == Backend::Ort,
+                )?)
+            }
             #[cfg(not(feature = "ort"))]
-            Backend::Ort => {
+            Backend::Ort | Backend::OrtFunctionBodies => {
                 bail!("model {label}: dafc-runtime was built without the `ort` feature")
             }
         };

@@ -50,13 +50,15 @@ fn io(outlets: &[Outlet]) -> Vec<IoInfo> {
 }
 
 impl OrtBackend {
-    pub fn new(label: &str, bytes: &[u8], threads: Threads) -> Result<Self> {
+    /// `with_dafc_ops = false` loads the model on stock onnxruntime: custom nodes then run
+    /// their function bodies (used by `dafc check`).
+    pub fn new(label: &str, bytes: &[u8], threads: Threads, with_dafc_ops: bool) -> Result<Self> {
         let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
         let build = || -> ort::Result<Session> {
-            let domain = operator_domain(threads)?;
-            let mut b = Session::builder(&env)?
-                .with_intra_threads(threads.0.max(1))?
-                .with_operators(domain)?;
+            let mut b = Session::builder(&env)?.with_intra_threads(threads.0.max(1))?;
+            if with_dafc_ops {
+                b = b.with_operators(operator_domain(threads)?)?;
+            }
             b.commit_from_memory(bytes)
         };
         let session =

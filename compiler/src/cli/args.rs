@@ -1,0 +1,150 @@
+//! Command-line arguments (clap derive).
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "dafc",
+    version,
+    about = "Compile DAFStereoNets stereo networks to ONNX and run them on CPU"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// List the 19 variants with their settings and parameter counts.
+    List,
+    /// Export a variant to ONNX.
+    Export(ExportArgs),
+    /// Show a model's inputs, outputs, ops, custom-op attributes and metadata.
+    Inspect(InspectArgs),
+    /// Run a model: a stereo pair to a disparity map, or any model on .npy inputs.
+    Run(RunArgs),
+    /// Run a model on tract, on onnxruntime with dafc's kernels and on onnxruntime with function
+    /// bodies only, and compare them (and an expected output).
+    Check(CheckArgs),
+    /// Time a model: warm-up, median and p90, peak memory.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum PrecisionArg {
+    Fp32,
+    Fp16,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum RuntimeArg {
+    Tract,
+    Ort,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Variant name, e.g. `psmnet-sga` (see `dafc list`).
+    pub variant: String,
+    /// Trained weights: a PyTorch checkpoint (.pth/.tar/.pt, zip or legacy) or .safetensors.
+    /// Without it, deterministic synthetic weights are used (and the model says so).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Fill parameters missing from --weights with synthetic values instead of failing.
+    #[arg(long)]
+    pub allow_missing: bool,
+    #[arg(long, conflicts_with = "dynamic")]
+    pub height: Option<usize>,
+    #[arg(long, conflicts_with = "dynamic")]
+    pub width: Option<usize>,
+    /// Symbolic N, H and W (the size rule is checked at run time).
+    #[arg(long)]
+    pub dynamic: bool,
+    /// Maximum disparity (default 192, as the paper's runs).
+    #[arg(long, default_value_t = 192)]
+    pub max_disp: usize,
+    /// SABF spatial sigma (window 2·int(3σ+1)+1).
+    #[arg(long, default_value_t = 0.5)]
+    pub sigma_s: f32,
+    /// SABF range sigma.
+    #[arg(long, default_value_t = 0.1)]
+    pub sigma_r: f32,
+    /// DFN/PAC kernel size.
+    #[arg(long, default_value_t = 5)]
+    pub kernel_size: usize,
+    /// SABF/DFN/PAC dilation.
+    #[arg(long, default_value_t = 2)]
+    pub dilation: usize,
+    #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
+    pub precision: PrecisionArg,
+    /// Leave out the custom ops' function bodies (the model then needs dafc's kernels).
+    #[arg(long)]
+    pub no_functions: bool,
+    /// Keep BatchNormalization nodes instead of folding them into the convolutions.
+    #[arg(long)]
+    pub no_fold_bn: bool,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    pub model: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    pub model: PathBuf,
+    /// Left image (PNG); with --right, runs the stereo pipeline.
+    #[arg(long, requires = "right")]
+    pub left: Option<PathBuf>,
+    #[arg(long, requires = "left")]
+    pub right: Option<PathBuf>,
+    /// Disparity output: .pfm or .npy (stereo mode).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Colour PNG of the disparity (stereo mode).
+    #[arg(long)]
+    pub color: Option<PathBuf>,
+    /// Generic mode: NAME=FILE.npy for each graph input.
+    #[arg(long = "input", value_name = "NAME=FILE.npy", conflicts_with_all = ["left", "right"])]
+    pub inputs: Vec<String>,
+    /// Generic mode: write DIR/<output>.npy for every graph output.
+    #[arg(long)]
+    pub output_dir: Option<PathBuf>,
+    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
+    pub runtime: RuntimeArg,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    pub model: PathBuf,
+    /// NAME=FILE.npy for each graph input (default: the stereo fixture-like random inputs).
+    #[arg(long = "input", value_name = "NAME=FILE.npy")]
+    pub inputs: Vec<String>,
+    /// Expected first output (.npy).
+    #[arg(long)]
+    pub expect: Option<PathBuf>,
+    /// Max abs difference allowed between runtimes and against --expect.
+    #[arg(long, default_value_t = 1e-3)]
+    pub tolerance: f32,
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    pub model: PathBuf,
+    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
+    pub runtime: RuntimeArg,
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Timed iterations (after one warm-up run).
+    #[arg(long, default_value_t = 5)]
+    pub iters: usize,
+}

@@ -1,0 +1,163 @@
+//! `dafc check`: the same model on tract, on onnxruntime with dafc's kernels, and on onnxruntime
+//! with the function bodies alone; pairwise and against `--expect`.
+
+use super::args::{CheckArgs, RuntimeArg};
+use super::run::{read_inputs, session_options};
+use anyhow::{bail, Context, Result};
+use dafc_ops::Dim;
+use dafc_runtime::{NamedTensor, Session};
+
+struct Outcome {
+    label: &'static str,
+    result: Result<Vec<f32>>,
+}
+
+fn diff(a: &[f32], b: &[f32]) -> Option<(f32, f64)> {
+    (a.len() == b.len()).then(|| {
+        let mut max = 0.0f32;
+        let mut sum = 0.0f64;
+        for (x, y) in a.iter().zip(b) {
+            let d = (x - y).abs();
+            max = max.max(d);
+            sum += d as f64;
+        }
+        (max, sum / a.len().max(1) as f64)
+    })
+}
+
+/// Random stereo-like inputs for each graph input (fixed seed), when none are given.
+fn default_inputs(s: &Session) -> Result<Vec<NamedTensor>> {
+    s.inputs()
+        .iter()
+        .map(|i| {
+            let shape: Vec<usize> = i
+                .shape
+                .as_ref()
+                .map(|d| {
+                    d.iter()
+                        .map(|d| {
+                            if let Dim::Known(n) = d {
+                                Ok(*n)
+                            } else {
+                                bail!("input {} has a symbolic shape: give --input", i.name)
+                            }
+                        })
+                        .collect::<Result<_>>()
+                })
+                .transpose()?
+                .unwrap_or_default();
+            let n: usize = shape.iter().product();
+            let mut state = 0x2545_f491_4f6c_dd1du64;
+            let data = (0..n)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+                })
+                .collect();
+            Ok((i.name.clone(), shape, data))
+        })
+        .collect()
+}
+
+pub fn run(a: CheckArgs) -> Result<i32> {
+    let tract = Session::load(&a.model, session_options(RuntimeArg::Tract, a.threads))?;
+    let inputs = if a.inputs.is_empty() {
+        default_inputs(&tract)?
+    } else {
+        read_inputs(&a.inputs)?
+    };
+    let mut outcomes = vec![Outcome {
+        label: "tract+dafc",
+        result: first(tract, inputs.clone()),
+    }];
+    outcomes.push(Outcome {
+        label: "onnxruntime+dafc",
+        result: Session::load(&a.model, session_options(RuntimeArg::Ort, a.threads))
+            .and_then(|s| first(s, inputs.clone())),
+    });
+    outcomes.push(Outcome {
+        label: "onnxruntime (function bodies)",
+        result: run_bodies_only(&a.model, inputs.clone()),
+    });
+    let expect = a
+        .expect
+        .as_ref()
+        .map(|p| {
+            dafc_formats::npy::read_f32(p).with_context(|| format!("--expect {}", p.display()))
+        })
+        .transpose()?;
+
+    let mut failed = false;
+    for o in &outcomes {
+        if let Err(e) = &o.result {
+            println!("{:32} FAILED: {e:#}", o.label);
+            failed = true;
+        }
+    }
+    let ok: Vec<(&str, &Vec<f32>)> = outcomes
+        .iter()
+        .filter_map(|o| o.result.as_ref().ok().map(|v| (o.label, v)))
+        .collect();
+    for i in 0..ok.len() {
+        for j in i + 1..ok.len() {
+            report(ok[i].0, ok[j].0, ok[i].1, ok[j].1, a.tolerance, &mut failed);
+        }
+        if let Some((_, e)) = &expect {
+            report(ok[i].0, "expected", ok[i].1, e, a.tolerance, &mut failed);
+        }
+    }
+    println!(
+        "{}",
+        if failed {
+            "check FAILED"
+        } else {
+            "check passed"
+        }
+    );
+    Ok(if failed { 1 } else { 0 })
+}
+
+fn report(a: &str, b: &str, x: &[f32], y: &[f32], tol: f32, failed: &mut bool) {
+    match diff(x, y) {
+        Some((max, mean)) => {
+            let ok = max <= tol;
+            *failed |= !ok;
+            println!(
+                "{a:>30} vs {b:<30} max abs {max:.3e}  mean abs {mean:.3e}  {}",
+                if ok { "ok" } else { "ABOVE TOLERANCE" }
+            );
+        }
+        None => {
+            *failed = true;
+            println!(
+                "{a:>30} vs {b:<30} different sizes ({} vs {})",
+                x.len(),
+                y.len()
+            );
+        }
+    }
+}
+
+fn first(mut s: Session, inputs: Vec<NamedTensor>) -> Result<Vec<f32>> {
+    let outs = s.run(inputs)?;
+    outs.into_iter()
+        .next()
+        .map(|o| o.2)
+        .context("the model has no output")
+}
+
+/// onnxruntime without dafc's kernels: only possible if the model carries function bodies.
+fn run_bodies_only(model: &std::path::Path, inputs: Vec<NamedTensor>) -> Result<Vec<f32>> {
+    let m = crate::onnx::read::read(model)?;
+    let uses_custom = m.graph.node.iter().any(|n| n.domain == dafc_ops::DOMAIN);
+    if uses_custom && m.functions.is_empty() {
+        bail!("the model has no function bodies (exported with --no-functions)");
+    }
+    let opts = dafc_runtime::SessionOptions {
+        backend: dafc_runtime::Backend::OrtFunctionBodies,
+        ..Default::default()
+    };
+    first(Session::load(model, opts)?, inputs)
+}

@@ -1,0 +1,199 @@
+//! `dafc run`: a stereo pair to a disparity map, or any model on `.npy` inputs.
+
+use super::args::{RunArgs, RuntimeArg};
+use super::{image, stereo};
+use crate::onnx::read;
+use anyhow::{anyhow, bail, Context, Result};
+use dafc_ops::Dim;
+use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub fn session_options(runtime: RuntimeArg, threads: Option<usize>) -> SessionOptions {
+    SessionOptions {
+        backend: match runtime {
+            RuntimeArg::Tract => Backend::Tract,
+            RuntimeArg::Ort => Backend::Ort,
+        },
+        threads: threads.map_or_else(Threads::default, |t| Threads(t.max(1))),
+    }
+}
+
+/// Parse `NAME=FILE.npy` arguments and read the arrays.
+pub fn read_inputs(specs: &[String]) -> Result<Vec<NamedTensor>> {
+    specs
+        .iter()
+        .map(|s| {
+            let (name, file) = s
+                .split_once('=')
+                .ok_or_else(|| anyhow!("--input {s:?}: expected NAME=FILE.npy"))?;
+            let (shape, data) =
+                dafc_formats::npy::read_f32(file).with_context(|| format!("--input {name}"))?;
+            Ok((name.to_string(), shape, data))
+        })
+        .collect()
+}
+
+pub fn run(a: RunArgs) -> Result<i32> {
+    let opts = session_options(a.runtime, a.threads);
+    match (&a.left, &a.right) {
+        (Some(l), Some(r)) => run_stereo(&a, l, r, opts),
+        _ if !a.inputs.is_empty() => run_generic(&a, opts),
+        _ => bail!("give --left and --right (stereo), or --input NAME=FILE.npy (any model)"),
+    }
+}
+
+fn run_generic(a: &RunArgs, opts: SessionOptions) -> Result<i32> {
+    let dir = a
+        .output_dir
+        .clone()
+        .ok_or_else(|| anyhow!("generic mode needs --output-dir DIR"))?;
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let inputs = read_inputs(&a.inputs)?;
+    let t0 = Instant::now();
+    let mut s = Session::load(&a.model, opts)?;
+    let t_load = t0.elapsed();
+    let t1 = Instant::now();
+    let outs = s.run(inputs)?;
+    let t_run = t1.elapsed();
+    for (name, shape, data) in &outs {
+        let path = dir.join(format!("{}.npy", sanitize(name)));
+        dafc_formats::npy::write_f32(&path, shape, data)?;
+        println!("wrote {} {:?}", path.display(), shape);
+    }
+    println!(
+        "load {:.3} s, run {:.3} s ({:?})",
+        t_load.as_secs_f64(),
+        t_run.as_secs_f64(),
+        s.backend()
+    );
+    Ok(0)
+}
+
+fn sanitize(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// The size rule a dafc model records (`dafc.size_multiple`, `dafc.min_size`), if any.
+fn size_rule(model: &Path) -> Result<(usize, usize)> {
+    let m = read::read(model)?;
+    let get = |k: &str| {
+        m.metadata_props
+            .iter()
+            .find(|p| p.key == k)
+            .and_then(|p| p.value.parse::<usize>().ok())
+    };
+    Ok((
+        get("dafc.size_multiple").unwrap_or(1),
+        get("dafc.min_size").unwrap_or(1),
+    ))
+}
+
+fn run_stereo(a: &RunArgs, left: &PathBuf, right: &PathBuf, opts: SessionOptions) -> Result<i32> {
+    let t0 = Instant::now();
+    let l = image::read_rgb(left)?;
+    let r = image::read_rgb(right)?;
+    if (l.height, l.width) != (r.height, r.width) {
+        bail!(
+            "left image {} is {}x{}, right image {} is {}x{}: a stereo pair must have one size",
+            left.display(),
+            l.height,
+            l.width,
+            right.display(),
+            r.height,
+            r.width
+        );
+    }
+    let mut s = Session::load(&a.model, opts)?;
+    let shape = s
+        .inputs()
+        .first()
+        .and_then(|i| i.shape.clone())
+        .ok_or_else(|| anyhow!("{}: the model has no input", a.model.display()))?;
+    let (h, w) = match (shape.get(2), shape.get(3)) {
+        (Some(Dim::Known(h)), Some(Dim::Known(w))) => {
+            if l.height > *h || l.width > *w {
+                bail!(
+                    "the images are {}x{} but {} takes {h}x{w}: export it at a larger size or with --dynamic",
+                    l.height,
+                    l.width,
+                    a.model.display()
+                );
+            }
+            (*h, *w)
+        }
+        _ => {
+            let (m, min) = size_rule(&a.model)?;
+            stereo::padded_size(l.height, l.width, m, min)
+        }
+    };
+    let names: Vec<String> = s.inputs().iter().map(|i| i.name.clone()).collect();
+    if names.len() != 2 {
+        bail!(
+            "{}: a stereo model has two inputs (left, right), this one has {}",
+            a.model.display(),
+            names.len()
+        );
+    }
+    let t_prep = t0.elapsed();
+    let t1 = Instant::now();
+    let outs = s.run(vec![
+        (
+            names[0].clone(),
+            vec![1, 3, h, w],
+            stereo::prepare(&l, h, w),
+        ),
+        (
+            names[1].clone(),
+            vec![1, 3, h, w],
+            stereo::prepare(&r, h, w),
+        ),
+    ])?;
+    let t_run = t1.elapsed();
+    let (_, oshape, disp) = outs
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow!("the model returned nothing"))?;
+    let (oh, ow) = match oshape.as_slice() {
+        [1, oh, ow] | [1, 1, oh, ow] => (*oh, *ow),
+        other => bail!("the model's output has shape {other:?}, expected [1,H,W]"),
+    };
+    if (oh, ow) != (h, w) {
+        bail!("the model's output is {oh}x{ow}, its input {h}x{w}");
+    }
+    let disp = stereo::crop(&disp, h, w, l.height, l.width);
+    if let Some(out) = &a.output {
+        match out.extension().and_then(|e| e.to_str()) {
+            Some("pfm") => dafc_formats::pfm::write_gray(out, l.height, l.width, &disp)?,
+            Some("npy") => dafc_formats::npy::write_f32(out, &[l.height, l.width], &disp)?,
+            _ => bail!("--output {}: use a .pfm or .npy file", out.display()),
+        }
+        println!("wrote {}", out.display());
+    }
+    if let Some(c) = &a.color {
+        image::write_color(c, l.height, l.width, &disp)?;
+        println!("wrote {}", c.display());
+    }
+    let finite: Vec<f32> = disp.iter().copied().filter(|v| v.is_finite()).collect();
+    let mean = finite.iter().map(|&v| v as f64).sum::<f64>() / finite.len().max(1) as f64;
+    let max = finite.iter().copied().fold(f32::MIN, f32::max);
+    println!(
+        "disparity {}x{} (model input {h}x{w}): mean {mean:.2} px, max {max:.2} px",
+        l.height, l.width
+    );
+    println!(
+        "timings: load+prepare {:.3} s, inference {:.3} s ({:?})",
+        t_prep.as_secs_f64(),
+        t_run.as_secs_f64(),
+        s.backend()
+    );
+    Ok(0)
+}

@@ -1,0 +1,5 @@
+//! The `dafc` command line.
+
+fn main() {
+    std::process::exit(dafc::cli::main());
+}
