@@ -16,7 +16,8 @@ use dafc::onnx::functions;
 use dafc_formats::npy;
 use dafc_ops::{AttrSource, AttrValue, DafOp, TensorView};
 use onnx_protobuf::attribute_proto::AttributeType;
-use onnx_protobuf::{type_proto, FunctionProto, ModelProto, NodeProto};
+use onnx_protobuf::tensor_shape_proto::{dimension, Dimension};
+use onnx_protobuf::{type_proto, FunctionProto, ModelProto, NodeProto, TensorShapeProto};
 use protobuf::Message;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -27,7 +28,7 @@ const REL_TOL: f32 = 1e-5;
 fn reference_ops_dir() -> PathBuf {
     std::env::var_os("DAFC_REFERENCE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/work/shared/reference"))
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/reference")))
         .join("ops")
 }
 
@@ -262,23 +263,24 @@ fn l1_normalise(shape: &[usize], data: &mut [f32], axis: usize) {
     }
 }
 
-/// Make every graph input and output of `model` fully symbolic (so the same model takes other
-/// sizes and ranks), and keep only the node inputs listed in `keep`.
-fn generalise(model: &ModelProto, keep: &[&str]) -> ModelProto {
+/// The same model with symbolic input and output shapes of the given ranks (so it takes other
+/// sizes, and X of another rank), keeping only the node inputs in `inputs`.
+fn generalise(model: &ModelProto, inputs: &[(String, Vec<usize>, Vec<f32>)], out_rank: usize) -> ModelProto {
     let mut m = model.clone();
     let g = m.graph.as_mut().unwrap();
-    g.input.retain(|i| keep.contains(&i.name.as_str()));
+    let rank_of = |name: &str| inputs.iter().find(|(n, _, _)| n == name).map(|(_, s, _)| s.len());
+    g.input.retain(|i| rank_of(&i.name).is_some());
     let node = &mut g.node[0];
-    let first_dropped = node
-        .input
-        .iter()
-        .position(|n| !keep.contains(&n.as_str()))
-        .unwrap_or(node.input.len());
-    node.input.truncate(first_dropped);
+    let kept = node.input.iter().take_while(|n| rank_of(n).is_some()).count();
+    node.input.truncate(kept);
+    let symbolic = |prefix: &str, rank: usize| TensorShapeProto {
+        dim: (0..rank).map(|i| Dimension { value: Some(dimension::Value::DimParam(format!("{prefix}_{i}"))), ..Default::default() }).collect(),
+        ..Default::default()
+    };
     for vi in g.input.iter_mut().chain(g.output.iter_mut()) {
+        let rank = rank_of(&vi.name).unwrap_or(out_rank);
         if let Some(type_proto::Value::TensorType(t)) = vi.type_.as_mut().unwrap().value.as_mut() {
-            // unknown rank: the same model serves 4-D and 5-D X
-            t.shape = protobuf::MessageField::none();
+            t.shape = protobuf::MessageField::some(symbolic(&vi.name, rank));
         }
     }
     m
@@ -426,10 +428,10 @@ fn bodies_take_other_sizes_ranks_and_arities() {
             let tag = format!("{}_{label}", case.name);
             let result = (|| -> Result<(f32, f32)> {
                 let inputs = make_inputs(&op, &x_shape, with_optional, &mut rng);
-                let keep: Vec<&str> = inputs.iter().map(|(n, _, _)| n.as_str()).collect();
-                let (m, _) = with_body(&generalise(&case.model, &keep))?;
+                let want = reference(&op, &inputs);
+                let (m, _) = with_body(&generalise(&case.model, &inputs, want.0.len()))?;
                 let got = run_ort(&py, &m, &inputs, &format!("variant_{tag}"))?;
-                compare(&got, &reference(&op, &inputs))
+                compare(&got, &want)
             })();
             match result {
                 Ok((err, bound)) => {

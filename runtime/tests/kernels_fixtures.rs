@@ -7,7 +7,7 @@ use dafc_ops::{AttrKind, AttrMap, DafOp, TensorView};
 use dafc_runtime::kernels::{run_into, simd::force_scalar, Threads};
 use std::path::{Path, PathBuf};
 
-const OPS_DIR: &str = "/work/shared/reference/ops";
+const OPS_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/reference/ops");
 
 fn cases() -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(OPS_DIR)

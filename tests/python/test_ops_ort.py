@@ -118,7 +118,7 @@ def library_serves_many_sessions(lib, ops_dir):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--lib", default=os.path.join(ROOT, "target", "release", "libdafc_ort.so"))
-    ap.add_argument("--reference", default=os.environ.get("DAFC_REFERENCE", "/work/shared/reference"))
+    ap.add_argument("--reference", default=os.environ.get("DAFC_REFERENCE", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "shared", "reference")))
     ap.add_argument("--contract", default=os.path.join(ROOT, "target", "conformance", "contract_ref"))
     args = ap.parse_args()
     ops_dir = os.path.join(args.reference, "ops")

@@ -5,11 +5,11 @@ use anyhow::{anyhow, Context, Result};
 use dafc_ops::{Tensor, TensorView};
 use std::path::PathBuf;
 
-/// The reference data folder: `$DAFC_REFERENCE`, else `/work/shared/reference`.
+/// The reference data folder: `$DAFC_REFERENCE`, else `../shared/reference` beside the repository.
 pub fn reference_dir() -> PathBuf {
     std::env::var_os("DAFC_REFERENCE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/work/shared/reference"))
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/reference")))
 }
 
 /// One op case, loaded.
