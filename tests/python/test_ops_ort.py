@@ -94,6 +94,15 @@ def run_time_shape_error(lib, ops_dir):
     return text
 
 
+def static_shape_error(lib, ops_dir):
+    # Declared shapes that do not fit the op: refused when the session is created.
+    m, _ = load_inputs(os.path.join(ops_dir, "sga_n2c3d7_9x11_relu"))
+    for v in m.graph.input:
+        if v.name == "G_left":
+            v.type.tensor_type.shape.dim[4].dim_value = 10
+    return expect_error(lambda: session(lib, m), ["SemiGlobalAggregation_0", "G_left", "[2,3,5,9,10]"])
+
+
 def bad_attribute(lib, ops_dir):
     out = []
     for case, attr, value in [("lga_r2_it1_n1d7_13x21", "iterations", 0), ("pac_4d_k5d2_n2_13x21", "kernel_size", 4)]:
@@ -135,6 +144,7 @@ def main():
         return 1
     tests += [
         ("error run-time shape", lambda: run_time_shape_error(args.lib, ops_dir)),
+        ("error static shape at load", lambda: static_shape_error(args.lib, ops_dir)),
         ("error bad attribute", lambda: bad_attribute(args.lib, ops_dir)),
         ("library many sessions", lambda: library_serves_many_sessions(args.lib, ops_dir)),
     ]

@@ -109,3 +109,30 @@ pub fn drop_input(m: &ModelProto, name: &str) -> Result<ModelProto> {
     g.input.retain(|v| v.name != name);
     Ok(m)
 }
+
+/// Set dim `k` of graph input `input` to the fixed value `value`.
+pub fn set_input_dim(m: &ModelProto, input: &str, k: usize, value: i64) -> Result<ModelProto> {
+    let mut m = m.clone();
+    let g = m
+        .graph
+        .as_mut()
+        .ok_or_else(|| anyhow!("model has no graph"))?;
+    let v = g
+        .input
+        .iter_mut()
+        .find(|v| v.name == input)
+        .ok_or_else(|| anyhow!("graph has no input {input}"))?;
+    let mut found = false;
+    rewrite_dims(v, &mut |i, _, _| {
+        found |= i == k;
+        None
+    });
+    if !found {
+        bail!("input {input} has no fixed dim {k}");
+    }
+    let Some(TypeValue::TensorType(t)) = v.r#type.as_mut().and_then(|t| t.value.as_mut()) else {
+        bail!("input {input} is not a tensor")
+    };
+    t.shape.as_mut().unwrap().dim[k].value = Some(DimValue::DimValue(value));
+    Ok(m)
+}

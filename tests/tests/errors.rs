@@ -2,7 +2,9 @@
 //! time (op + input), a bad attribute at load (the attribute), a wrong graph input (model file,
 //! input, expected and actual shape), a node of another domain.
 
-use dafc_conformance::rewrite::{all_symbolic, read_model, set_int_attribute, to_bytes};
+use dafc_conformance::rewrite::{
+    all_symbolic, read_model, set_input_dim, set_int_attribute, to_bytes,
+};
 use dafc_conformance::runner::{options, pseudo_random};
 use dafc_conformance::{op_cases, OpCase};
 use dafc_runtime::{Backend, Session};
@@ -97,6 +99,37 @@ fn bad_attribute_fails_at_load_naming_it_on_tract() {
 #[test]
 fn bad_attribute_fails_at_load_naming_it_on_ort() {
     bad_attribute(Backend::Ort);
+}
+
+/// A graph whose declared shapes do not fit the op (G_left one column short) fails at load,
+/// naming the node and the input, before any data is seen.
+fn static_shape_error(backend: Backend) {
+    let c = case("sga_n2c3d7_9x11_relu");
+    let model =
+        to_bytes(&set_input_dim(&read_model(&c.model_path()).unwrap(), "G_left", 4, 10).unwrap());
+    let err = match Session::from_bytes(&model, "sga_bad_g_left.onnx", options(backend)) {
+        Ok(_) => panic!("a G_left of the wrong width must fail at load on {backend:?}"),
+        Err(e) => e,
+    };
+    assert_mentions(
+        &err,
+        &[
+            "sga_bad_g_left.onnx",
+            "SemiGlobalAggregation_0",
+            "G_left",
+            "[2,3,5,9,10]",
+        ],
+    );
+}
+
+#[test]
+fn static_shape_error_fails_at_load_on_tract() {
+    static_shape_error(Backend::Tract);
+}
+
+#[test]
+fn static_shape_error_fails_at_load_on_ort() {
+    static_shape_error(Backend::Ort);
 }
 
 fn wrong_graph_input(backend: Backend) {
