@@ -230,3 +230,38 @@ pub fn build(
     b.reorder_params(mark, "", &CHILDREN)?;
     Ok(disp)
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::zoo::{build, Backbone, Filter, Settings, Variant};
+
+    #[test]
+    fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
+        for filter in [Filter::None, Filter::Sabf, Filter::Dfn, Filter::Pac] {
+            let v = Variant {
+                backbone: Backbone::GANet,
+                filter,
+            };
+            for s in [
+                Settings::default().with_size(96, 144),
+                Settings::default().dynamic(),
+            ] {
+                let g = build(v, &s).unwrap_or_else(|e| panic!("{v}: {e}"));
+                assert_eq!(
+                    g.value(g.outputs[0]).shape,
+                    vec![s.batch, s.height, s.width],
+                    "{v}"
+                );
+                let count = |op: &str| g.nodes.iter().filter(|n| n.op_type == op).count();
+                assert_eq!(
+                    (
+                        count("SemiGlobalAggregation"),
+                        count("LocalGuidedAggregation")
+                    ),
+                    (7, 2),
+                    "{v}"
+                );
+            }
+        }
+    }
+}

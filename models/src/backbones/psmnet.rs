@@ -283,3 +283,31 @@ pub fn build(
     b.reorder_params(mark, "", &CHILDREN)?;
     Ok(disp)
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::zoo::{build, Backbone, Filter, Settings, Variant};
+
+    #[test]
+    fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
+        for filter in Filter::ALL {
+            let v = Variant {
+                backbone: Backbone::PSMNet,
+                filter,
+            };
+            for s in [
+                Settings::default().with_size(256, 320),
+                Settings::default().dynamic(),
+            ] {
+                let g = build(v, &s).unwrap_or_else(|e| panic!("{v}: {e}"));
+                assert_eq!(
+                    g.value(g.outputs[0]).shape,
+                    vec![s.batch, s.height, s.width],
+                    "{v}"
+                );
+                // softmax(+cost) over max_disp levels (Q7)
+                assert!(!g.nodes.iter().any(|n| n.op_type == "Neg"), "{v}");
+            }
+        }
+    }
+}

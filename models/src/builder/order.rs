@@ -52,3 +52,42 @@ impl Builder {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ir::ParamRole;
+
+    #[test]
+    fn children_come_back_in_registration_order_and_strangers_are_an_error() {
+        let mut b = Builder::new("t");
+        let mark = b.param_mark();
+        for n in [
+            "m.feature.a",
+            "m.conv_end.w",
+            "m.feature.b",
+            "m.conv_start.w",
+            "m.conv_start_x.w",
+        ] {
+            b.unused_param(n, &[1], ParamRole::Weight);
+        }
+        b.reorder_params(
+            mark,
+            "m",
+            &["conv_start", "conv_start_x", "feature", "conv_end"],
+        )
+        .unwrap();
+        let names: Vec<&str> = b.graph().params.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "m.conv_start.w",
+                "m.conv_start_x.w",
+                "m.feature.a",
+                "m.feature.b",
+                "m.conv_end.w"
+            ]
+        );
+        assert!(b.reorder_params(0, "m", &["feature"]).is_err());
+    }
+}

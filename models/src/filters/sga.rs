@@ -236,3 +236,57 @@ fn cost_aggregation_11(
     )?;
     Ok(x)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ir::{Dim, Symbol};
+
+    #[test]
+    fn four_sga_blocks_keep_the_volume_shape_on_symbolic_sizes() {
+        let mut b = Builder::new("t");
+        let (n, h, w) = (
+            Dim::sym(Symbol::N),
+            Dim::sym(Symbol::H),
+            Dim::sym(Symbol::W),
+        );
+        let img = b.input("left", vec![n, Dim::Known(3), h, w]);
+        let cv = b.input(
+            "cv",
+            vec![n, Dim::Known(64), Dim::Known(48), h.div(4), w.div(4)],
+        );
+        let y = daf_sga(&mut b, "sga_costAgg", cv, img, 64, &Settings::default()).unwrap();
+        assert_eq!(b.shape(y), b.shape(cv));
+        let g = b.graph();
+        assert_eq!(
+            g.nodes
+                .iter()
+                .filter(|n| n.op_type == "SemiGlobalAggregation")
+                .count(),
+            4
+        );
+        // registration order: image guidance, guidance, aggregation; dead heads declared, unread
+        assert_eq!(
+            g.params[0].name,
+            "sga_costAgg.get_g_from_img.conv_start.0.conv.weight"
+        );
+        let unread: Vec<&str> = g
+            .params
+            .iter()
+            .filter(|p| p.value.is_none() && !p.name.ends_with("num_batches_tracked"))
+            .map(|p| p.name.as_str())
+            .collect();
+        assert!(unread.contains(&"sga_costAgg.guidance.weight_sg13.weight"));
+        assert!(unread.contains(&"sga_costAgg.cost_agg.conv_end.bn.running_var"));
+        assert_eq!(
+            g.params.last().unwrap().name,
+            "sga_costAgg.cost_agg.sga12.conv_refine.bn.num_batches_tracked"
+        );
+        // every BN of sga_11.py is the GANet-lib SyncBatchNorm (Q14)
+        assert!(g
+            .params
+            .iter()
+            .filter(|p| p.bn_formula.is_some())
+            .all(|p| p.bn_formula == Some(crate::ir::BnFormula::GanetSync)));
+    }
+}
