@@ -19,3 +19,22 @@ pub fn guarded<T>(what: &str, f: impl FnOnce() -> ort::Result<T>) -> ort::Result
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::guarded;
+
+    #[test]
+    fn a_panic_becomes_an_error_naming_the_op() {
+        // ort::Error needs the library; without it this test cannot say anything.
+        super::super::environment().expect("onnxruntime (run scripts/setup.sh)");
+        let r: ort::Result<()> = guarded("node n (SemiGlobalAggregation)", || {
+            panic!("index out of bounds")
+        });
+        let msg = r.unwrap_err().to_string();
+        assert!(
+            msg.contains("node n (SemiGlobalAggregation): panicked: index out of bounds"),
+            "{msg}"
+        );
+    }
+}
