@@ -28,7 +28,12 @@ const REL_TOL: f32 = 1e-5;
 fn reference_ops_dir() -> PathBuf {
     std::env::var_os("DAFC_REFERENCE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/reference")))
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../shared/reference"
+            ))
+        })
         .join("ops")
 }
 
@@ -265,16 +270,34 @@ fn l1_normalise(shape: &[usize], data: &mut [f32], axis: usize) {
 
 /// The same model with symbolic input and output shapes of the given ranks (so it takes other
 /// sizes, and X of another rank), keeping only the node inputs in `inputs`.
-fn generalise(model: &ModelProto, inputs: &[(String, Vec<usize>, Vec<f32>)], out_rank: usize) -> ModelProto {
+fn generalise(
+    model: &ModelProto,
+    inputs: &[(String, Vec<usize>, Vec<f32>)],
+    out_rank: usize,
+) -> ModelProto {
     let mut m = model.clone();
     let g = m.graph.as_mut().unwrap();
-    let rank_of = |name: &str| inputs.iter().find(|(n, _, _)| n == name).map(|(_, s, _)| s.len());
+    let rank_of = |name: &str| {
+        inputs
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, s, _)| s.len())
+    };
     g.input.retain(|i| rank_of(&i.name).is_some());
     let node = &mut g.node[0];
-    let kept = node.input.iter().take_while(|n| rank_of(n).is_some()).count();
+    let kept = node
+        .input
+        .iter()
+        .take_while(|n| rank_of(n).is_some())
+        .count();
     node.input.truncate(kept);
     let symbolic = |prefix: &str, rank: usize| TensorShapeProto {
-        dim: (0..rank).map(|i| Dimension { value: Some(dimension::Value::DimParam(format!("{prefix}_{i}"))), ..Default::default() }).collect(),
+        dim: (0..rank)
+            .map(|i| Dimension {
+                value: Some(dimension::Value::DimParam(format!("{prefix}_{i}"))),
+                ..Default::default()
+            })
+            .collect(),
         ..Default::default()
     };
     for vi in g.input.iter_mut().chain(g.output.iter_mut()) {
