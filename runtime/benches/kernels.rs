@@ -220,8 +220,10 @@ fn benches(full_size: bool) -> Vec<Bench> {
                 )),
             ]
         };
+        // The reference SABF is the slowest: measure it on 8 rows.
+        let hs8 = s(8, 4);
         let full = mk(&mut rng, h);
-        let small = mk(&mut rng, hs);
+        let small = mk(&mut rng, hs8);
         v.push(Bench {
             name: "sabf_5d_1x64x48x64x128_s05d2",
             op: op(
@@ -233,7 +235,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             flops: (c * d * h * w) as f64 * 25.0 * 2.0 + (h * w * 25 * f * 3) as f64,
             full,
             small,
-            scale: h as f64 / hs as f64,
+            scale: h as f64 / hs8 as f64,
             muladd: false,
             note: "ref on fewer rows",
         });
