@@ -9,7 +9,12 @@ use std::path::PathBuf;
 pub fn reference_dir() -> PathBuf {
     std::env::var_os("DAFC_REFERENCE")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/reference")))
+        .unwrap_or_else(|| {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../shared/reference"
+            ))
+        })
 }
 
 /// One op case, loaded.
