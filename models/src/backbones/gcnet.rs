@@ -7,7 +7,7 @@ use crate::builder::blocks::{disparity_regression, downscale, seq_conv_bn};
 use crate::builder::{BuildError, BuildResult, Builder, ConvSpec};
 use crate::filters::sga::daf_sga;
 use crate::filters::{dfn, pac, sabf};
-use crate::ir::ValueId;
+use crate::ir::{Dim, ValueId};
 use crate::zoo::{Filter, Settings};
 use dafc_ops::{AttrMap, DafOp};
 
@@ -77,6 +77,7 @@ pub fn build(
             sabf::bilateral_filter(b, "bifilter", cv, embed, s)?
         }
         Filter::Dfn => {
+            // the filter generator on the same H//4 image (attenStereoNet_dfn_gcnet.py:93-113)
             let small = downscale(b, "left_scale", left, 2 * IMG_DS_SCALE, true)?;
             let f = dfn::filter_generator(b, "dfn_generator", small, s.kernel_size)?;
             dfn::dynamic_filter(b, "dfn_layer", cv, &f, s)?
@@ -90,15 +91,11 @@ pub fn build(
         Filter::Sga => daf_sga(b, "sga_costAgg", cv, left, 2 * F, s)?,
     };
 
-    let cost = cost_aggregation_kendall(b, cv)?; // [N,1,maxdisp/2,H/2,W/2]
-                                                 // view as [N,maxdisp/2,H/2,W/2], add the channel back and upsample trilinearly to
-                                                 // [maxdisp,H,W] with align_corners=True (gcnet.py:263-271): the same as resizing the 5-D output
-    let full = b.resize_linear(
-        "cost_upsample",
-        cost,
-        &[crate::ir::Dim::Known(s.max_disp), h, w],
-        true,
-    )?;
+    // [N,1,maxdisp/2,H/2,W/2]; the reference views it as [N,maxdisp/2,H/2,W/2], adds the channel
+    // back and upsamples trilinearly to [maxdisp,H,W] with align_corners=True (gcnet.py:263-271),
+    // which is resizing the 5-D output directly
+    let cost = cost_aggregation_kendall(b, cv)?;
+    let full = b.resize_linear("cost_upsample", cost, &[Dim::Known(s.max_disp), h, w], true)?;
     let full = b.squeeze("cost_upsample.squeeze", full, 1)?;
     // softmax of +cost, not −cost (Q7, gcnet.py:272)
     let prob = b.softmax("prob", full, 1);
