@@ -4,8 +4,9 @@
 //! (od = −1..1, dy = −r..r, dx = −r..r) starting from 0 with separate multiply and add, and an
 //! out-of-range tap reads the centre value, so the result is bit-identical to `dafc_ops`.
 //!
-//! **Threads and memory.** One pass is parallel over (n, image row) work items; each item writes
-//! that row of every disparity plane. Inside an item the row is cut into 64-pixel segments so
+//! **Threads and memory.** One pass is parallel over (n, band of 4 image rows) work items; each
+//! item writes those rows of every disparity plane, walking the band innermost so the input
+//! rows it shares stay in cache. Inside an item the row is cut into 64-pixel segments so
 //! that the segment's filter taps, packed into a contiguous scratch (75 × 64 floats = 19 KB;
 //! in F they are H·W apart and would collide in a few cache sets), stay in L1 while all D
 //! disparities stream through them. The passes are separated by a barrier (each pass is one parallel call);
@@ -22,6 +23,8 @@ use super::Threads;
 
 /// Pixels per segment of a row (see the module docs).
 const SEGMENT: usize = 64;
+/// Output rows per work item (see [`pass`]).
+const BAND: usize = 4;
 /// Disparities computed together: 8 independent accumulation chains hide the add latency and
 /// share each filter load.
 const DGROUP: usize = 8;
@@ -54,7 +57,11 @@ pub fn run(
     }
 }
 
-/// One pass `dst = LGA(src)`, parallel over (n, row).
+/// One pass `dst = LGA(src)`, parallel over (n, band of [`BAND`] rows).
+///
+/// A band's rows share most of their input rows (y ± r): walking the band inside each
+/// (segment, disparity group) reads every input row segment about (BAND + 2r)/BAND times
+/// instead of 2r + 1 times, while it is still in L1/L2.
 fn pass(
     shape: &[usize],
     src: &[f32],
@@ -68,35 +75,48 @@ fn pass(
     let s = 2 * radius + 1;
     let taps = 3 * s * s;
     let (vol, hw) = (d * h * w, h * w);
+    let bands = h.div_ceil(BAND);
     let shared = SharedOut::new(dst);
     pool::for_each_index(
         threads,
-        n * h,
-        || vec![0.0f32; taps * SEGMENT],
+        n * bands,
+        || vec![0.0f32; BAND * taps * SEGMENT],
         |fseg, item| {
-            let (ni, y) = (item / h, item % h);
+            let (ni, y0) = (item / bands, item % bands * BAND);
+            let y1 = (y0 + BAND).min(h);
             let g = Geometry { d, h, w, r: radius };
             let xs = &src[ni * vol..(ni + 1) * vol];
             let fs = &f[ni * taps * hw..(ni + 1) * taps * hw];
             for x0 in (0..w).step_by(SEGMENT) {
                 let x1 = (x0 + SEGMENT).min(w);
-                // The segment's filter taps, packed: the planes of F are H·W apart, which maps
-                // all 3(2r+1)² rows onto a few cache sets; packed they share L1 peacefully.
-                for j in 0..taps {
-                    let src = j * hw + y * w;
-                    fseg[j * SEGMENT..j * SEGMENT + x1 - x0]
-                        .copy_from_slice(&fs[src + x0..src + x1]);
+                // The segment's filter taps, packed per row: the planes of F are H·W apart,
+                // which maps all 3(2r+1)² rows onto a few cache sets; packed they do not collide.
+                for y in y0..y1 {
+                    let fb = (y - y0) * taps * SEGMENT;
+                    for j in 0..taps {
+                        let src = j * hw + y * w;
+                        fseg[fb + j * SEGMENT..fb + j * SEGMENT + x1 - x0]
+                            .copy_from_slice(&fs[src + x0..src + x1]);
+                    }
                 }
-                let fr = FRow { buf: fseg, x0 };
                 for d0 in (0..d).step_by(DGROUP) {
                     let dg = DGROUP.min(d - d0);
-                    // SAFETY: item (ni, y) is the only one writing row y of volume ni; the
-                    // windows are row segments of distinct disparity planes (disjoint) and are
-                    // dropped before the next group.
-                    let mut outs: Vec<&mut [f32]> = (d0..d0 + dg)
-                        .map(|dd| unsafe { shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0) })
-                        .collect();
-                    row_segment(&g, xs, &fr, d0, y, x0, &mut outs, avx);
+                    for y in y0..y1 {
+                        let fb = (y - y0) * taps * SEGMENT;
+                        let fr = FRow {
+                            buf: &fseg[fb..fb + taps * SEGMENT],
+                            x0,
+                        };
+                        // SAFETY: item (ni, band) is the only one writing rows y0..y1 of volume
+                        // ni; the windows are row segments of distinct disparity planes
+                        // (disjoint) and are dropped before the next ones are made.
+                        let mut outs: Vec<&mut [f32]> = (d0..d0 + dg)
+                            .map(|dd| unsafe {
+                                shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0)
+                            })
+                            .collect();
+                        row_segment(&g, xs, &fr, d0, y, x0, &mut outs, avx);
+                    }
                 }
             }
         },
@@ -253,48 +273,54 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
     // left to the scalar path when hi − lo ≥ 8.
     let n8 = (hi - lo) / 8;
     let last = (hi - lo) % 8 != 0 && n8 > 0;
+    // Where each of the 3·S tap rows (od, dy) reads for each disparity of the group, relative
+    // to the chunk start xi, and with which step per dx: 1 inside the volume, 0 (the centre
+    // value for every dx) outside. It does not depend on xi, so it is built once per call.
+    assert!(S <= 5);
+    let mut off = [[0usize; G]; 15];
+    let mut step = [[0usize; G]; 15];
+    let mut all_inside = [true; 15];
+    for od in 0..3 {
+        for dy in 0..S {
+            let t = od * S + dy;
+            let yy = (y + dy).wrapping_sub(r);
+            for i in 0..G {
+                let dz = (d0 + i + od).wrapping_sub(1);
+                if dz < g.d && yy < g.h {
+                    off[t][i] = dz * hw + yy * w - r;
+                    step[t][i] = 1;
+                } else {
+                    off[t][i] = (d0 + i) * hw + y * w;
+                    all_inside[t] = false;
+                }
+            }
+        }
+    }
     for c in 0..n8 + last as usize {
         let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
         let mut acc = [_mm256_setzero_ps(); G];
-        let mut j = 0;
-        for od in 0..3 {
-            for dy in 0..s {
-                let yy = (y + dy).wrapping_sub(r);
-                // Per disparity: where tap (od, dy, dx) reads, and the step per dx — 1 inside
-                // the volume, 0 (the centre value, for every dx) outside.
-                let mut base = [xp; G];
-                let mut step = [0usize; G];
-                for i in 0..G {
-                    let dz = (d0 + i + od).wrapping_sub(1);
-                    if dz < g.d && yy < g.h {
-                        base[i] = xp.add(dz * hw + yy * w + xi - r);
-                        step[i] = 1;
-                    } else {
-                        base[i] = xp.add((d0 + i) * hw + y * w + xi);
+        for t in 0..3 * S {
+            let base: [*const f32; G] = std::array::from_fn(|i| xp.add(off[t][i] + xi));
+            let fb = fp.add(t * S * SEGMENT + xi - x0);
+            if all_inside[t] {
+                // the common case: every tap row of the group is inside the volume
+                for dx in 0..S {
+                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                    for i in 0..G {
+                        acc[i] = _mm256_add_ps(
+                            acc[i],
+                            _mm256_mul_ps(_mm256_loadu_ps(base[i].add(dx)), fv),
+                        );
                     }
                 }
-                let fb = fp.add(j * SEGMENT + xi - x0);
-                if step.iter().all(|&st| st == 1) {
-                    // the common case: every tap row of the group is inside the volume
-                    for dx in 0..S {
-                        let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
-                        for i in 0..G {
-                            acc[i] = _mm256_add_ps(
-                                acc[i],
-                                _mm256_mul_ps(_mm256_loadu_ps(base[i].add(dx)), fv),
-                            );
-                        }
-                    }
-                } else {
-                    for dx in 0..S {
-                        let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
-                        for i in 0..G {
-                            let v = _mm256_loadu_ps(base[i].add(dx * step[i]));
-                            acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
-                        }
+            } else {
+                for dx in 0..S {
+                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                    for i in 0..G {
+                        let v = _mm256_loadu_ps(base[i].add(dx * step[t][i]));
+                        acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
                     }
                 }
-                j += s;
             }
         }
         for i in 0..G {
