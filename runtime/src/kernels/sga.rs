@@ -525,8 +525,16 @@ unsafe fn combine_avx2(
         _mm256_blendv_ps(o, a, _mm256_cmp_ps::<_CMP_LT_OQ>(o, a))
     }
     let (dp, rp, lp, op) = (down.as_ptr(), ar.as_ptr(), al.as_ptr(), out.as_mut_ptr());
-    for x0 in (0..w / 8 * 8).step_by(8) {
-        for d0 in (0..d / 8 * 8).step_by(8) {
+    // Planes outside, pixels inside: the D rows are H·W apart (same cache sets), so each output
+    // line is finished before the next plane's lines push it out. The same rows of the next
+    // image row (read by the next call) are prefetched block by block; prefetches never fault.
+    for d0 in (0..d / 8 * 8).step_by(8) {
+        for j in 0..8 {
+            for x in (0..w).step_by(16) {
+                _mm_prefetch::<_MM_HINT_T0>(op.wrapping_add((d0 + j) * hw + w + x) as *const i8);
+            }
+        }
+        for x0 in (0..w / 8 * 8).step_by(8) {
             // rows = 8 pixels, each 8 disparities; transposed: 8 disparities, each 8 pixels
             let r = t8x8(std::array::from_fn(|i| {
                 _mm256_loadu_ps(rp.add((x0 + i) * d + d0))
