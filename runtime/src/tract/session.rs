@@ -128,9 +128,10 @@ impl TractBackend {
         let plan = self.plan_for(shapes)?;
         let mut values = TVec::new();
         for (name, shape, data) in inputs {
-            let t = Tensor::from_shape(&shape, &data)
+            // Moves the data (stereo inputs are large); the session checked the size already.
+            let a = tract_ndarray::ArrayD::from_shape_vec(shape, data)
                 .with_context(|| format!("model {}: input {name}", self.label))?;
-            values.push(t.into_tvalue());
+            values.push(a.into_tensor().into_tvalue());
         }
         let outs = plan
             .run(values)
