@@ -136,3 +136,16 @@ pub fn set_input_dim(m: &ModelProto, input: &str, k: usize, value: i64) -> Resul
     t.shape.as_mut().unwrap().dim[k].value = Some(DimValue::DimValue(value));
     Ok(m)
 }
+
+/// Remove the shapes (not the types) of every graph input and output: the rank is unknown
+/// until the model runs.
+pub fn without_shapes(m: &ModelProto) -> ModelProto {
+    let mut m = m.clone();
+    let g = m.graph.as_mut().expect("model has a graph");
+    for v in g.input.iter_mut().chain(g.output.iter_mut()) {
+        if let Some(TypeValue::TensorType(t)) = v.r#type.as_mut().and_then(|t| t.value.as_mut()) {
+            t.shape = None;
+        }
+    }
+    m
+}

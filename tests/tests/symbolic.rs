@@ -1,7 +1,7 @@
 //! Symbolic H and W: the fixture models with `H`, `W` as dim_params run at the fixture size
 //! and at another size, and tract keeps the symbols through `into_optimized()`.
 
-use dafc_conformance::rewrite::{read_model, symbolic_hw, to_bytes};
+use dafc_conformance::rewrite::{read_model, symbolic_hw, to_bytes, without_shapes};
 use dafc_conformance::runner::{options, pseudo_random};
 use dafc_conformance::{check_close, op_cases, Tolerance};
 use dafc_ops::{Dim, TensorView};
@@ -134,4 +134,51 @@ fn tract_keeps_symbols_through_into_optimized() {
             case.name
         );
     }
+}
+
+/// Inputs without any declared shape: tract cannot optimize the model at load, so the session
+/// plans it at first run from the actual inputs (and again for each new set of shapes).
+fn shapeless(backend: Backend) {
+    for case in op_cases() {
+        let model = to_bytes(&without_shapes(&read_model(&case.model_path()).unwrap()));
+        let label = format!("{}_shapeless.onnx", case.name);
+        let mut s = Session::from_bytes(&model, &label, options(backend))
+            .unwrap_or_else(|e| panic!("{e:#}"));
+        assert!(
+            s.inputs().iter().all(|i| i.shape.is_none()),
+            "{label}: {:?}",
+            s.inputs()
+        );
+        let tol = Tolerance::for_op(&case.op_type);
+        for _ in 0..2 {
+            let out = s
+                .run(case.inputs.clone())
+                .unwrap_or_else(|e| panic!("{label}: {e:#}"));
+            check_close(
+                &label,
+                &out[0].1,
+                &out[0].2,
+                &case.output.shape,
+                &case.output.data,
+                tol,
+            )
+            .unwrap();
+        }
+        let r = case.output.shape.len();
+        let (h, w) = (case.output.shape[r - 2] + 1, case.output.shape[r - 1] + 2);
+        let out = s
+            .run(resized(&case, h, w))
+            .unwrap_or_else(|e| panic!("{label} at {h}x{w}: {e:#}"));
+        assert_eq!(out[0].1[r - 2..], [h, w], "{label}");
+    }
+}
+
+#[test]
+fn shapeless_inputs_are_planned_at_first_run_on_tract() {
+    shapeless(Backend::Tract);
+}
+
+#[test]
+fn shapeless_inputs_run_on_ort() {
+    shapeless(Backend::Ort);
 }

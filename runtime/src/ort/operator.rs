@@ -40,31 +40,40 @@ fn check_static_shapes(node: &str, op: &DafOp, kctx: &KernelContext<'_>) -> ort:
     let Ok(outlets) = kctx.inputs() else {
         return Ok(());
     };
-    let mut shapes: Vec<Option<Vec<Dim>>> = vec![None; op.schema().inputs.len()];
-    for (i, o) in outlets.iter().enumerate().take(shapes.len()) {
+    let n = op.schema().inputs.len();
+    let mut shapes: Vec<Option<Vec<Dim>>> = vec![None; n];
+    for (i, o) in outlets.iter().enumerate().take(n) {
+        // An empty name is an absent optional input.
         if o.name().is_empty() {
             continue;
         }
-        if let ValueType::Tensor {
+        let ValueType::Tensor {
             shape,
             dimension_symbols,
             ..
         } = o.dtype()
-        {
-            let dims = shape
-                .iter()
-                .enumerate()
-                .map(|(k, &d)| {
-                    if d >= 0 {
-                        Dim::Known(d as usize)
-                    } else {
-                        let s = dimension_symbols.get(k).cloned().unwrap_or_default();
-                        Dim::Symbol(if s.is_empty() { "?".into() } else { s })
-                    }
-                })
-                .collect();
-            shapes[i] = Some(dims);
+        else {
+            return Ok(());
+        };
+        // ORT reports an input whose shape it does not know (not even the rank) as rank 0.
+        // None of our inputs is a scalar, so this means "unknown": leave every check to run
+        // time rather than call a present input missing.
+        if shape.is_empty() {
+            return Ok(());
         }
+        let dims = shape
+            .iter()
+            .enumerate()
+            .map(|(k, &d)| {
+                if d >= 0 {
+                    Dim::Known(d as usize)
+                } else {
+                    let s = dimension_symbols.get(k).cloned().unwrap_or_default();
+                    Dim::Symbol(if s.is_empty() { "?".into() } else { s })
+                }
+            })
+            .collect();
+        shapes[i] = Some(dims);
     }
     let refs: Vec<Option<&[Dim]>> = shapes.iter().map(|s| s.as_deref()).collect();
     op.infer_shape(&refs).map(|_| ()).map_err(|e| {

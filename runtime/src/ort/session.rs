@@ -21,6 +21,9 @@ fn io(outlets: &[Outlet]) -> Vec<IoInfo> {
         .iter()
         .map(|o| {
             let shape = match o.dtype() {
+                // ORT reports an unknown shape as rank 0 (as it would a scalar, which no dafc
+                // model takes): treat it as unknown so the session does not refuse every input.
+                ValueType::Tensor { shape, .. } if shape.is_empty() => None,
                 ValueType::Tensor {
                     shape,
                     dimension_symbols,
