@@ -404,8 +404,8 @@ fn first(c: &[f32], wv: [f32; 5], out: &mut [f32]) {
 fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32], avx: bool) {
     let d = c.len();
     #[cfg(target_arch = "x86_64")]
-    if avx && d >= 10 {
-        // SAFETY: AVX2 present; prev, c and out have D ≥ 10 elements (checked in the callee).
+    if avx && d >= 8 {
+        // SAFETY: AVX2 present; prev, c and out have D ≥ 8 elements (checked in the callee).
         unsafe { step_avx2(&prev[..d], c, wv, &mut out[..d]) };
         return;
     }
@@ -428,7 +428,7 @@ fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32], avx: bool) {
 unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
     use std::arch::x86_64::*;
     let d = c.len();
-    assert!(d >= 10 && prev.len() == d && out.len() == d);
+    assert!(d >= 8 && prev.len() == d && out.len() == d);
     let (pp, cp, op) = (prev.as_ptr(), c.as_ptr(), out.as_mut_ptr());
     // max over prev with the reference's NaN rule: start every lane at prev[0] so that a NaN
     // prev[0] poisons all lanes and any other NaN candidate is ignored by max_ps(cand, m).
@@ -444,24 +444,37 @@ unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
     for &v in &prev[d8..] {
         m = keep_max(m, v);
     }
-    out[0] = elem(c[0], prev[0], c[0], prev[1], m, wv);
     let w: [__m256; 5] = std::array::from_fn(|j| _mm256_set1_ps(wv[j]));
-    let mm = _mm256_set1_ps(m);
-    // Interior disparities 1..=D−2 in chunks of 8; the last chunk is placed to end at D−2 and
-    // may overlap the previous one (recomputing an element stores the same bits), so no
-    // interior element is left to scalar code. D ≥ 10 guarantees at least one chunk.
-    let chunks = (d - 2).div_ceil(8);
+    // M·w4 is the same product for every disparity: one scalar multiply (same bits).
+    let mw4 = _mm256_set1_ps(m * wv[4]);
+    // All disparities in chunks of 8; the last chunk is placed to end at D and may overlap the
+    // previous one (recomputing an element stores the same bits). The d−1 tap of d = 0 and the
+    // d+1 tap of d = D−1 are the input cost: the shifted vectors are built with a lane permute
+    // and the end lane blended with `c`, so no element is left to scalar code.
+    let shr = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6); // lane i ← lane i−1
+    let shl = _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7); // lane i ← lane i+1
+    let chunks = d.div_ceil(8);
     for k in 0..chunks {
-        let dd = if k + 1 < chunks { 1 + 8 * k } else { d - 9 };
+        let dd = if k + 1 < chunks { 8 * k } else { d - 8 };
         let cv = _mm256_loadu_ps(cp.add(dd));
+        let t1 = _mm256_loadu_ps(pp.add(dd));
+        let t2 = if dd == 0 {
+            _mm256_blend_ps::<0x01>(_mm256_permutevar8x32_ps(t1, shr), cv)
+        } else {
+            _mm256_loadu_ps(pp.add(dd - 1))
+        };
+        let t3 = if dd + 8 == d {
+            _mm256_blend_ps::<0x80>(_mm256_permutevar8x32_ps(t1, shl), cv)
+        } else {
+            _mm256_loadu_ps(pp.add(dd + 1))
+        };
         let mut t = _mm256_mul_ps(cv, w[0]);
-        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd)), w[1]));
-        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd - 1)), w[2]));
-        t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(pp.add(dd + 1)), w[3]));
-        t = _mm256_add_ps(t, _mm256_mul_ps(mm, w[4]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(t1, w[1]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(t2, w[2]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(t3, w[3]));
+        t = _mm256_add_ps(t, mw4);
         _mm256_storeu_ps(op.add(dd), t);
     }
-    out[d - 1] = elem(c[d - 1], prev[d - 1], prev[d - 2], c[d - 1], m, wv);
 }
 
 /// Row y of the output: `o = down; o = where(o < up, up, o)` (up is already in `out`), then
