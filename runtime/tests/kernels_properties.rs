@@ -4,12 +4,29 @@
 
 mod kernels_support;
 use kernels_support::cases::{self, run_many};
+use kernels_support::Rng;
 
-const CASES: u64 = 60;
+const CASES: u64 = 80;
 
 #[test]
 fn sga_matches_reference_bit_exactly() {
     run_many(cases::sga, 1000, CASES);
+}
+
+/// The SIMD chunking boundaries of SGA: D around one and two vectors, W around one and two
+/// vectors, every combination.
+#[test]
+fn sga_simd_boundaries_bit_exactly() {
+    let mut seed = 1500;
+    for d in [7, 8, 9, 15, 16, 17] {
+        for w in [7, 8, 9, 16, 17] {
+            for h in [1, 2, 5] {
+                let mut rng = Rng::new(seed);
+                cases::sga_sized(&mut rng, seed, d, h, w).check();
+                seed += 1;
+            }
+        }
+    }
 }
 
 #[test]

@@ -31,8 +31,13 @@ fn size(rng: &mut Rng) -> (usize, usize) {
 
 pub fn sga(rng: &mut Rng, seed: u64) -> Case {
     let (h, w) = size(rng);
+    let d = rng.pick(&[1, 2, 3, 7, 8, 9, 10, 11, 16, 17, 24, 48, 65]);
+    sga_sized(rng, seed, d, h, w)
+}
+
+/// An SGA case of a given D, H, W (random N, C, data and weights).
+pub fn sga_sized(rng: &mut Rng, seed: u64, d: usize, h: usize, w: usize) -> Case {
     let (n, c) = (rng.range(1, 2), rng.range(1, 3));
-    let d = rng.pick(&[1, 2, 3, 7, 9, 10, 11, 17, 24, 48]);
     let relu = rng.range(0, 1) == 1;
     let mut x = random(rng, &[n, c, d, h, w]);
     if relu {
