@@ -215,6 +215,17 @@ pub fn build(
     filter: Filter,
     s: &Settings,
 ) -> BuildResult<ValueId> {
+    // D/4 planes go through two stride-2 3-D convs and back through output_padding-1 deconvs
+    // (the hourglasses, and CostAggregation_11 for SGA): D/4 must divide by 4
+    if s.max_disp % 16 != 0 {
+        return Err(BuildError::new(
+            "psmnet",
+            format!(
+                "max disparity {} is not allowed: PSMNet needs a multiple of 16",
+                s.max_disp
+            ),
+        ));
+    }
     let mark = b.param_mark();
     let fx = feature_extraction(b, "feature_extraction", left)?;
     let fy = feature_extraction(b, "feature_extraction", right)?;
