@@ -236,3 +236,42 @@ fn structural_errors_name_the_problem() {
         &["entry 'archive/data/0'", "cannot be read"],
     );
 }
+
+#[test]
+fn memo_reuse_cannot_multiply_a_small_file() {
+    // one 64 KiB tensor, memoized, then listed under 2000 more names: 128 MiB of output from
+    // a file of about 100 KiB
+    let build = |copies: usize| {
+        let mut p = Pickler::new();
+        p.ordered_dict()
+            .mark()
+            .str("w0")
+            .contiguous("FloatStorage", "0", &[16384]);
+        p.op(b'q').op(200);
+        for i in 1..=copies {
+            p.str(&format!("w{i}")).op(b'h').op(200);
+        }
+        p.op(b'u');
+        zip_checkpoint(&p.stop(), &[("0", &f32_bytes(&[0.5; 16384]))])
+    };
+    // tied weights (a few names for one tensor) are fine
+    let (sd, _) = load_bytes(&build(2), "tied.pt").unwrap();
+    assert_eq!(sd.len(), 3);
+    assert_eq!(sd.get("w2"), sd.get("w0"));
+    let e = err(&build(2000), "bomb.pt");
+    assert_has(&e, &["bomb.pt", "more than 8x the file's size"]);
+}
+
+#[test]
+fn oversized_keys_and_ranks_are_refused() {
+    let long_key = "7".repeat(65);
+    let pkl = state_dict_pickle(&[("w", &long_key, &[1])]);
+    assert_has(
+        &err(&zip_checkpoint(&pkl, &[]), "k.pt"),
+        &["storage key of 65 bytes"],
+    );
+    let dims = vec![1usize; 65];
+    let pkl = state_dict_pickle(&[("w", "0", &dims)]);
+    let e = err(&zip_checkpoint(&pkl, &[("0", &f32_bytes(&[1.0]))]), "r.pt");
+    assert_has(&e, &["tensor size has 65 dimensions, more than 64"]);
+}

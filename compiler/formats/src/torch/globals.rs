@@ -3,7 +3,7 @@
 //! and records what the call describes. A name not listed here is refused by the unpickler
 //! with `global '<module>.<name>' is not allowed`.
 
-use super::pickle::{Id, Obj, StorageRef, TensorRef};
+use super::pickle::{Id, Obj, StorageRef, TensorObj, MAX_RANK};
 use crate::dtype::Dtype;
 
 /// An allowed global.
@@ -17,7 +17,7 @@ pub enum Global {
     RebuildParameter,
     /// `torch.FloatStorage` and friends: only ever the type inside a persistent id.
     StorageType(Dtype),
-    /// `builtins.set` / `builtins.frozenset`, which optimizer state may hold.
+    /// `builtins.set` / `builtins.frozenset`, which optimizer state may hold (never looked into).
     Set,
     /// `torch.device`, which `map_location`-style metadata may hold.
     Device,
@@ -71,8 +71,13 @@ fn non_negative(objects: &[Obj], id: Id, what: &str) -> Result<usize, String> {
     }
 }
 
-fn int_tuple(objects: &[Obj], id: Id, what: &str) -> Result<Vec<usize>, String> {
+/// The ints of a tuple of at most [`MAX_RANK`] non-negative ints.
+pub fn int_tuple(objects: &[Obj], id: Id, what: &str) -> Result<Vec<usize>, String> {
     match get(objects, id) {
+        Obj::Tuple(items) if items.len() > MAX_RANK => Err(format!(
+            "{what} has {} dimensions, more than {MAX_RANK}",
+            items.len()
+        )),
         Obj::Tuple(items) => items
             .iter()
             .map(|&i| non_negative(objects, i, what))
@@ -88,10 +93,11 @@ pub fn call(g: Global, args: &[Id], objects: &[Obj]) -> Result<Built, String> {
             [] => Ok(Built::New(Obj::Dict(Vec::new()))),
             _ => Err("OrderedDict called with arguments (only OrderedDict() is expected)".into()),
         },
+        // Not copied: a memoized list could otherwise be turned into sets over and over.
         Global::Set => match args {
-            [] => Ok(Built::New(Obj::Set(Vec::new()))),
+            [] => Ok(Built::New(Obj::Opaque("set"))),
             [items] => match get(objects, *items) {
-                Obj::List(v) | Obj::Tuple(v) | Obj::Set(v) => Ok(Built::New(Obj::Set(v.clone()))),
+                Obj::List(_) | Obj::Tuple(_) | Obj::Set(_) => Ok(Built::New(Obj::Opaque("set"))),
                 other => Err(format!("set() of a {}", other.kind())),
             },
             _ => Err("set() with more than one argument".into()),
@@ -106,28 +112,29 @@ pub fn call(g: Global, args: &[Id], objects: &[Obj]) -> Result<Built, String> {
             None => Err("_rebuild_parameter without arguments".into()),
         },
         Global::RebuildTensorV2 => {
-            let [storage, offset, size, stride, ..] = args else {
+            let &[storage, offset, size, stride, ..] = args else {
                 return Err(format!(
                     "_rebuild_tensor_v2 with {} arguments, expected at least 4",
                     args.len()
                 ));
             };
-            let Obj::Storage(storage) = get(objects, *storage) else {
+            let Obj::Storage(_) = get(objects, storage) else {
                 return Err(format!(
                     "_rebuild_tensor_v2 of a {}, not a storage",
-                    get(objects, *storage).kind()
+                    get(objects, storage).kind()
                 ));
             };
-            let offset = non_negative(objects, *offset, "tensor storage offset")?;
-            let size = int_tuple(objects, *size, "tensor size")?;
-            let stride = int_tuple(objects, *stride, "tensor stride")?;
-            if size.len() != stride.len() {
+            let offset = non_negative(objects, offset, "tensor storage offset")?;
+            // checked here, converted again (under a memory budget) when the tensor is used
+            let size_v = int_tuple(objects, size, "tensor size")?;
+            let stride_v = int_tuple(objects, stride, "tensor stride")?;
+            if size_v.len() != stride_v.len() {
                 return Err(format!(
-                    "tensor size {size:?} and stride {stride:?} have different ranks"
+                    "tensor size {size_v:?} and stride {stride_v:?} have different ranks"
                 ));
             }
-            Ok(Built::New(Obj::Tensor(TensorRef {
-                storage: storage.clone(),
+            Ok(Built::New(Obj::Tensor(TensorObj {
+                storage,
                 offset,
                 size,
                 stride,
@@ -136,6 +143,9 @@ pub fn call(g: Global, args: &[Id], objects: &[Obj]) -> Result<Built, String> {
         Global::StorageType(_) => Err("a storage type is called directly".into()),
     }
 }
+
+/// The longest storage key accepted (torch writes `0`, `1`, ... or memory addresses).
+pub const MAX_KEY_LEN: usize = 64;
 
 /// BINPERSID: torch's persistent ids are
 /// `('storage', <StorageType>, key: str, location: str, numel: int[, view_metadata])`,
@@ -162,8 +172,15 @@ pub fn persistent_load(pid: Id, objects: &[Obj]) -> Result<StorageRef, String> {
             get(objects, *ty).kind()
         ));
     };
+    // Keys are short decimal strings; a bound keeps each reference to one cheap.
     let key = match get(objects, *key) {
-        Obj::Str(s) => s.clone(),
+        Obj::Str(s) if s.len() <= MAX_KEY_LEN => s.clone(),
+        Obj::Str(s) => {
+            return Err(format!(
+                "storage key of {} bytes (at most {MAX_KEY_LEN} expected)",
+                s.len()
+            ))
+        }
         Obj::Int(v) => v.to_string(),
         other => return Err(format!("storage key is a {}", other.kind())),
     };

@@ -5,8 +5,9 @@
 //! the storages' memory addresses at save time.
 
 use super::checkpoint::named_tensors;
+use super::globals::MAX_KEY_LEN;
 use super::pickle::{unpickle, Obj, Pickle};
-use super::tensor::materialize;
+use super::tensor::{materialize, OutputBudget};
 use crate::dtype::Dtype;
 use crate::state_dict::StateDict;
 use crate::FormatError;
@@ -27,6 +28,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<StateDict, FormatError> {
 
 /// Decode a legacy checkpoint from memory; `context` names it in errors.
 pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
+    let mut output = OutputBudget::for_file(bytes.len());
     let bad = |what: String| FormatError::invalid(context, what);
     let mut pos = 0usize;
     let mut next = |what: &str| -> Result<Pickle, FormatError> {
@@ -68,7 +70,6 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
     for obj in &object.objects {
         let s = match obj {
             Obj::Storage(s) => s,
-            Obj::Tensor(t) => &t.storage,
             _ => continue,
         };
         if let Some(&d) = dtypes.get(s.key.as_str()) {
@@ -84,7 +85,7 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
 
     let mut storages: HashMap<&str, &[u8]> = HashMap::new();
     for key in &keys {
-        let dtype = *dtypes.get(key.as_str()).ok_or_else(|| {
+        let dtype = *dtypes.get(key).ok_or_else(|| {
             bad(format!(
                 "storage '{key}' is listed but nothing refers to it, so its element size is unknown"
             ))
@@ -121,21 +122,22 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
     }
 
     let mut sd = StateDict::new();
-    for (name, t) in named_tensors(&object, context)? {
+    for (name, t) in named_tensors(&object, &mut output, context)? {
         let storage = *storages.get(t.storage.key.as_str()).ok_or_else(|| {
             bad(format!(
                 "storage '{}' of tensor '{name}' is not in the file's storage list",
                 t.storage.key
             ))
         })?;
-        let entry = materialize(&name, &t, storage, context)?;
+        let entry = materialize(&name, &t, storage, &mut output, context)?;
         sd.insert(name, entry, context)?;
     }
     Ok(sd)
 }
 
-/// The fifth pickle: a list of key strings.
-fn storage_keys(p: &Pickle) -> Result<Vec<String>, String> {
+/// The fifth pickle: a list of short key strings (borrowed: a memoized string may be listed
+/// many times, and each listing must not cost a copy).
+fn storage_keys(p: &Pickle) -> Result<Vec<&str>, String> {
     let Obj::List(items) = p.root() else {
         return Err(format!(
             "the storage key list is a {}, not a list",
@@ -145,7 +147,8 @@ fn storage_keys(p: &Pickle) -> Result<Vec<String>, String> {
     items
         .iter()
         .map(|&i| match p.get(i) {
-            Obj::Str(s) => Ok(s.clone()),
+            Obj::Str(s) if s.len() <= MAX_KEY_LEN => Ok(s.as_str()),
+            Obj::Str(s) => Err(format!("a storage key of {} bytes", s.len())),
             other => Err(format!("a storage key is a {}, not a string", other.kind())),
         })
         .collect()

@@ -26,7 +26,24 @@ pub struct StorageRef {
     pub view: Option<(usize, usize)>,
 }
 
-/// What `torch._utils._rebuild_tensor_v2(storage, offset, size, stride, ...)` describes.
+/// What `torch._utils._rebuild_tensor_v2(storage, offset, size, stride, ...)` describes,
+/// as it sits in the arena: the storage and the two tuples by id, so that a pickle which
+/// reuses one tensor many times (through the memo) costs nothing per use here.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TensorObj {
+    /// An [`Obj::Storage`].
+    pub storage: Id,
+    /// In elements, from the start of the storage (or of its view).
+    pub offset: usize,
+    /// Tuples of non-negative ints of the same length, at most [`MAX_RANK`] (checked).
+    pub size: Id,
+    pub stride: Id,
+}
+
+/// Tensors of more dimensions are refused (PyTorch itself stops well before).
+pub const MAX_RANK: usize = 64;
+
+/// A tensor with its storage and shape resolved, ready to be materialized.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TensorRef {
     pub storage: StorageRef,
@@ -57,7 +74,7 @@ pub enum Obj {
     Global(Global),
     /// The result of BINPERSID: a storage reference.
     Storage(StorageRef),
-    Tensor(TensorRef),
+    Tensor(TensorObj),
     /// An allowed object we do not look inside (e.g. a `torch.device`).
     Opaque(&'static str),
 }
@@ -328,14 +345,10 @@ impl<'a> Machine<'a> {
         }
     }
 
-    fn global(&mut self, module: &str, name: &str) -> Result<(), FormatError> {
-        let g = globals::resolve(module, name).ok_or_else(|| {
-            self.err(format!(
-                "global '{module}.{name}' is not allowed (a state_dict only needs tensors, storages and OrderedDict; nothing is executed)"
-            ))
-        })?;
-        self.push(Obj::Global(g));
-        Ok(())
+    fn not_allowed(&self, module: &str, name: &str) -> FormatError {
+        self.err(format!(
+            "global '{module}.{name}' is not allowed (a state_dict only needs tensors, storages and OrderedDict; nothing is executed)"
+        ))
     }
 
     /// REDUCE and NEWOBJ: "call" an allowed global on a tuple of arguments, which only builds
@@ -347,13 +360,13 @@ impl<'a> Machine<'a> {
                 self.obj(func).kind()
             )));
         };
-        let Obj::Tuple(args) = self.obj(args).clone() else {
+        let Obj::Tuple(args) = self.obj(args) else {
             return Err(self.err(format!(
                 "REDUCE/NEWOBJ arguments are a {}, not a tuple",
                 self.obj(args).kind()
             )));
         };
-        match globals::call(g, &args, &self.objects) {
+        match globals::call(g, args, &self.objects) {
             Ok(globals::Built::New(obj)) => self.push(obj),
             Ok(globals::Built::Same(id)) => self.stack.push(id),
             Err(what) => return Err(self.err(what)),
@@ -560,15 +573,18 @@ impl<'a> Machine<'a> {
                 b'c' => {
                     let module = self.line()?;
                     let name = self.line()?;
-                    self.global(module, name)?;
+                    let g = globals::resolve(module, name)
+                        .ok_or_else(|| self.not_allowed(module, name))?;
+                    self.push(Obj::Global(g));
                 }
                 0x93 => {
                     let name = self.pop()?;
                     let module = self.pop()?;
-                    match (self.obj(module).clone(), self.obj(name).clone()) {
-                        (Obj::Str(m), Obj::Str(n)) => self.global(&m, &n)?,
-                        _ => return Err(self.err("STACK_GLOBAL needs two strings")),
-                    }
+                    let (Obj::Str(m), Obj::Str(n)) = (self.obj(module), self.obj(name)) else {
+                        return Err(self.err("STACK_GLOBAL needs two strings"));
+                    };
+                    let g = globals::resolve(m, n).ok_or_else(|| self.not_allowed(m, n))?;
+                    self.push(Obj::Global(g));
                 }
                 b'R' | 0x81 => {
                     let args = self.pop()?;

@@ -7,13 +7,47 @@ use crate::dtype::decode_le;
 use crate::state_dict::Entry;
 use crate::FormatError;
 
+/// How many bytes of output a checkpoint may still produce. Tensors may share a storage (tied
+/// weights, views of one buffer), so the output may exceed the file, but not without bound:
+/// reusing one memoized tensor under many names must not turn a small file into gigabytes.
+#[derive(Debug, Clone)]
+pub struct OutputBudget {
+    left: usize,
+}
+
+impl OutputBudget {
+    /// Output may be this many times the file's size (plus 1 MiB of slack for tiny files).
+    pub const FACTOR: usize = 8;
+
+    pub fn for_file(len: usize) -> Self {
+        OutputBudget {
+            left: len.saturating_mul(Self::FACTOR).saturating_add(1 << 20),
+        }
+    }
+
+    /// Take `n` bytes, or fail with a message about `what`.
+    pub fn charge(&mut self, n: usize, what: &str) -> Result<(), String> {
+        match self.left.checked_sub(n) {
+            Some(left) => {
+                self.left = left;
+                Ok(())
+            }
+            None => Err(format!(
+                "{what}: the tensors would need more than {}x the file's size (storages shared too often?)",
+                Self::FACTOR
+            )),
+        }
+    }
+}
+
 /// Build tensor `name` from the raw bytes of its storage. Every index is checked against the
-/// storage first, and a view larger than its storage (an `expand`ed tensor) is refused, so
-/// nothing is allocated beyond what the file holds.
+/// storage first, a view larger than its storage (an `expand`ed tensor) is refused, and the
+/// output is charged to `budget` before it is allocated.
 pub fn materialize(
     name: &str,
     t: &TensorRef,
     storage: &[u8],
+    budget: &mut OutputBudget,
     context: &str,
 ) -> Result<Entry, FormatError> {
     let bad = |what: String| FormatError::invalid(context, format!("tensor '{name}': {what}"));
@@ -78,6 +112,9 @@ pub fn materialize(
             "{numel} elements in a view of {avail} (overlapping strides, e.g. an expanded tensor) are not supported"
         )));
     }
+    budget
+        .charge(numel * es, &format!("tensor '{name}'"))
+        .map_err(&bad)?;
     let elems = &storage[base * es..(base + avail) * es];
     let bytes = if is_contiguous(&t.size, &t.stride) {
         elems[t.offset * es..(t.offset + numel) * es].to_vec()
@@ -157,35 +194,81 @@ mod tests {
     #[test]
     fn contiguous_and_strided_views() {
         let s = storage(6);
-        let e = materialize("w", &t(1, &[2, 2], &[2, 1]), &s, "c").unwrap();
+        let e = materialize(
+            "w",
+            &t(1, &[2, 2], &[2, 1]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap();
         assert_eq!(e.data, TensorData::F32(vec![1.0, 2.0, 3.0, 4.0]));
         // the transpose of a 2x3 matrix
-        let e = materialize("w", &t(0, &[3, 2], &[1, 3]), &s, "c").unwrap();
+        let e = materialize(
+            "w",
+            &t(0, &[3, 2], &[1, 3]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap();
         assert_eq!(e.data, TensorData::F32(vec![0.0, 3.0, 1.0, 4.0, 2.0, 5.0]));
         assert_eq!(e.shape, vec![3, 2]);
-        let e = materialize("n", &t(5, &[], &[]), &s, "c").unwrap();
+        let e = materialize(
+            "n",
+            &t(5, &[], &[]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap();
         assert_eq!(e.data, TensorData::F32(vec![5.0]));
-        let e = materialize("z", &t(99, &[0, 3], &[3, 1]), &s, "c").unwrap();
+        let e = materialize(
+            "z",
+            &t(99, &[0, 3], &[3, 1]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap();
         assert!(e.data.is_empty());
     }
 
     #[test]
     fn refuses_views_outside_their_storage() {
         let s = storage(6);
-        let e = materialize("conv.weight", &t(0, &[7], &[1]), &s, "c.pt")
-            .unwrap_err()
-            .to_string();
+        let e = materialize(
+            "conv.weight",
+            &t(0, &[7], &[1]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c.pt",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(
             e.contains("'conv.weight'") && e.contains("storage shorter than tensor"),
             "{e}"
         );
-        let e = materialize("b", &t(0, &[1000], &[0]), &s, "c")
-            .unwrap_err()
-            .to_string();
+        let e = materialize(
+            "b",
+            &t(0, &[1000], &[0]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("overlapping"), "{e}");
-        let e = materialize("b", &t(0, &[usize::MAX, 2], &[2, 1]), &s, "c")
-            .unwrap_err()
-            .to_string();
+        let e = materialize(
+            "b",
+            &t(0, &[usize::MAX, 2], &[2, 1]),
+            &s,
+            &mut OutputBudget::for_file(0),
+            "c",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("overflows"), "{e}");
     }
 }

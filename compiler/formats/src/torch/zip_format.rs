@@ -4,7 +4,7 @@
 
 use super::checkpoint::named_tensors;
 use super::pickle::unpickle;
-use super::tensor::materialize;
+use super::tensor::{materialize, OutputBudget};
 use crate::state_dict::StateDict;
 use crate::FormatError;
 use std::collections::HashMap;
@@ -22,6 +22,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<StateDict, FormatError> {
 
 /// Decode a zip checkpoint from memory; `context` names it in errors.
 pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
+    let mut output = OutputBudget::for_file(bytes.len());
     let bad = |what: String| FormatError::invalid(context, what);
     let mut zip = ZipArchive::new(Cursor::new(bytes))
         .map_err(|e| bad(format!("not a readable zip archive (truncated?): {e}")))?;
@@ -61,7 +62,7 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
             format!("{} bytes after the pickle's STOP", pkl.len() - used),
         ));
     }
-    let tensors = named_tensors(&pickle, &pkl_ctx)?;
+    let tensors = named_tensors(&pickle, &mut output, &pkl_ctx)?;
 
     let mut storages: HashMap<String, Vec<u8>> = HashMap::new();
     let mut sd = StateDict::new();
@@ -82,7 +83,7 @@ pub fn parse(bytes: &[u8], context: &str) -> Result<StateDict, FormatError> {
             .get(&t.storage.key)
             .map(Vec::as_slice)
             .unwrap_or(&[]);
-        let entry = materialize(&name, &t, storage, context)?;
+        let entry = materialize(&name, &t, storage, &mut output, context)?;
         sd.insert(name, entry, context)?;
     }
     Ok(sd)
