@@ -2,6 +2,7 @@
 
 pub mod compare;
 pub mod fixtures;
+pub mod models;
 pub mod rewrite;
 pub mod runner;
 

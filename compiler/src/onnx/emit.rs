@@ -159,6 +159,17 @@ pub fn emit(graph: &Graph, weights: &Weights, opts: &EmitOptions) -> Result<Emit
         }
         g.node.push(node);
     }
+    // Shapes of custom-op outputs: onnxruntime cannot infer them, and the next node needs them.
+    for n in graph.nodes.iter().filter(|n| n.domain == dafc_ops::DOMAIN) {
+        for &o in &n.outputs {
+            let v = graph.value(o);
+            g.value_info.push(proto::value_info(
+                &v.name,
+                elem(v.dtype),
+                Some(v.shape.iter().map(dim_proto).collect()),
+            ));
+        }
+    }
     for &i in &graph.inputs {
         let v = graph.value(i);
         g.input.push(proto::value_info(

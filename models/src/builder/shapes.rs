@@ -17,14 +17,21 @@ fn ints(v: &[i64]) -> Attr {
 /// NumPy broadcasting of two shapes (known dims must agree or be 1).
 fn broadcast(name: &str, x: &[Dim], y: &[Dim]) -> BuildResult<Vec<Dim>> {
     let r = x.len().max(y.len());
-    let pad = |s: &[Dim]| -> Vec<Dim> { std::iter::repeat_n(Dim::Known(1), r - s.len()).chain(s.iter().copied()).collect() };
+    let pad = |s: &[Dim]| -> Vec<Dim> {
+        std::iter::repeat_n(Dim::Known(1), r - s.len())
+            .chain(s.iter().copied())
+            .collect()
+    };
     let (x, y) = (pad(x), pad(y));
     x.iter()
         .zip(&y)
         .map(|(&p, &q)| match (p, q) {
             (Dim::Known(1), o) | (o, Dim::Known(1)) => Ok(o),
             (p, q) if p == q => Ok(p),
-            _ => Err(BuildError::new(name, format!("cannot broadcast {} with {}", fmt(&x), fmt(&y)))),
+            _ => Err(BuildError::new(
+                name,
+                format!("cannot broadcast {} with {}", fmt(&x), fmt(&y)),
+            )),
         })
         .collect()
 }
@@ -82,29 +89,64 @@ impl Builder {
         let mut total = Dim::Known(0);
         for &x in xs {
             let s = self.shape(x);
-            let same_rest = s.len() == first.len() && s.iter().zip(&first).enumerate().all(|(i, (p, q))| i == axis || p == q);
+            let same_rest = s.len() == first.len()
+                && s.iter()
+                    .zip(&first)
+                    .enumerate()
+                    .all(|(i, (p, q))| i == axis || p == q);
             if !same_rest {
-                return Err(BuildError::new(name, format!("cannot concatenate {} with {} on axis {axis}", fmt(&first), fmt(s))));
+                return Err(BuildError::new(
+                    name,
+                    format!(
+                        "cannot concatenate {} with {} on axis {axis}",
+                        fmt(&first),
+                        fmt(s)
+                    ),
+                ));
             }
             total = match (total, s[axis]) {
                 (Dim::Known(p), Dim::Known(q)) => Dim::Known(p + q),
                 (Dim::Known(0), d) => d,
                 (t, d) if t == d => t.mul(2),
-                _ => return Err(BuildError::new(name, format!("cannot add symbolic sizes on axis {axis}"))),
+                _ => {
+                    return Err(BuildError::new(
+                        name,
+                        format!("cannot add symbolic sizes on axis {axis}"),
+                    ))
+                }
             };
         }
         let mut out = first;
         out[axis] = total;
         let ins: Vec<ValueId> = xs.to_vec();
-        Ok(self.op(name, "Concat", &ins, vec![a("axis", Attr::Int(axis as i64))], out))
+        Ok(self.op(
+            name,
+            "Concat",
+            &ins,
+            vec![a("axis", Attr::Int(axis as i64))],
+            out,
+        ))
     }
 
     /// `x[..., start:end, ...]` on `axis` (known bounds).
-    pub fn slice(&mut self, name: &str, x: ValueId, axis: usize, start: usize, end: usize) -> BuildResult<ValueId> {
+    pub fn slice(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        axis: usize,
+        start: usize,
+        end: usize,
+    ) -> BuildResult<ValueId> {
         let mut s = self.shape(x).to_vec();
         if let Some(n) = s[axis].known() {
             if end > n || start >= end {
-                return Err(BuildError::new(name, format!("slice {start}..{end} out of range for axis {axis} of {}", fmt(&s))));
+                return Err(BuildError::new(
+                    name,
+                    format!(
+                        "slice {start}..{end} out of range for axis {axis} of {}",
+                        fmt(&s)
+                    ),
+                ));
             }
         }
         s[axis] = Dim::Known(end - start);
@@ -122,7 +164,10 @@ impl Builder {
     pub fn squeeze(&mut self, name: &str, x: ValueId, axis: usize) -> BuildResult<ValueId> {
         let mut s = self.shape(x).to_vec();
         if s.get(axis) != Some(&Dim::Known(1)) {
-            return Err(BuildError::new(name, format!("cannot squeeze axis {axis} of {}", fmt(&s))));
+            return Err(BuildError::new(
+                name,
+                format!("cannot squeeze axis {axis} of {}", fmt(&s)),
+            ));
         }
         s.remove(axis);
         let ax = self.const_i64(&format!("{name}.axes"), vec![axis as i64]);
@@ -138,34 +183,64 @@ impl Builder {
 
     /// Bi/trilinear resize of the trailing spatial axes to `sizes`, PyTorch `F.interpolate`
     /// semantics (`align_corners` ↔ `align_corners` / `pytorch_half_pixel`, ops.md §0.2).
-    pub fn resize_linear(&mut self, name: &str, x: ValueId, sizes: &[Dim], align_corners: bool) -> BuildResult<ValueId> {
+    pub fn resize_linear(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        sizes: &[Dim],
+        align_corners: bool,
+    ) -> BuildResult<ValueId> {
         let s = self.shape(x).to_vec();
         let mut out = s[..2].to_vec();
         out.extend_from_slice(sizes);
         if out.len() != s.len() {
-            return Err(BuildError::new(name, format!("resize of {} to {} spatial sizes", fmt(&s), sizes.len())));
+            return Err(BuildError::new(
+                name,
+                format!("resize of {} to {} spatial sizes", fmt(&s), sizes.len()),
+            ));
         }
         let t = self.shape_tensor(name, &out)?;
-        let mode = if align_corners { "align_corners" } else { "pytorch_half_pixel" };
+        let mode = if align_corners {
+            "align_corners"
+        } else {
+            "pytorch_half_pixel"
+        };
         let ins = [Some(x), None, None, Some(t)];
         Ok(self.node(
             name,
             "Resize",
             "",
             &ins,
-            vec![a("mode", Attr::String("linear".into())), a("coordinate_transformation_mode", Attr::String(mode.into()))],
+            vec![
+                a("mode", Attr::String("linear".into())),
+                a("coordinate_transformation_mode", Attr::String(mode.into())),
+            ],
             vec![(crate::ir::DType::F32, out)],
         )[0])
     }
 
-    fn pool(&mut self, name: &str, op: &str, x: ValueId, k: usize, s: usize, p: usize) -> BuildResult<ValueId> {
+    fn pool(
+        &mut self,
+        name: &str,
+        op: &str,
+        x: ValueId,
+        k: usize,
+        s: usize,
+        p: usize,
+    ) -> BuildResult<ValueId> {
         let shape = self.shape(x).to_vec();
         let nd = shape.len() - 2;
         let mut out = shape[..2].to_vec();
         for d in &shape[2..] {
-            out.push(d.window_out(k, s, 2 * p, 1).ok_or_else(|| BuildError::new(name, format!("pool does not fit {}", fmt(&shape))))?);
+            out.push(d.window_out(k, s, 2 * p, 1).ok_or_else(|| {
+                BuildError::new(name, format!("pool does not fit {}", fmt(&shape)))
+            })?);
         }
-        let mut attrs = vec![a("kernel_shape", ints(&vec![k as i64; nd])), a("strides", ints(&vec![s as i64; nd])), a("pads", ints(&vec![p as i64; 2 * nd]))];
+        let mut attrs = vec![
+            a("kernel_shape", ints(&vec![k as i64; nd])),
+            a("strides", ints(&vec![s as i64; nd])),
+            a("pads", ints(&vec![p as i64; 2 * nd])),
+        ];
         if op == "AveragePool" {
             // nn.AvgPool2d default count_include_pad=True
             attrs.push(a("count_include_pad", Attr::Int(1)));
@@ -174,11 +249,25 @@ impl Builder {
     }
 
     /// `nn.MaxPool{2,3}d(k, s, p)`: padding is −inf, as ONNX MaxPool pads.
-    pub fn max_pool(&mut self, name: &str, x: ValueId, k: usize, s: usize, p: usize) -> BuildResult<ValueId> {
+    pub fn max_pool(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        k: usize,
+        s: usize,
+        p: usize,
+    ) -> BuildResult<ValueId> {
         self.pool(name, "MaxPool", x, k, s, p)
     }
 
-    pub fn avg_pool(&mut self, name: &str, x: ValueId, k: usize, s: usize, p: usize) -> BuildResult<ValueId> {
+    pub fn avg_pool(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        k: usize,
+        s: usize,
+        p: usize,
+    ) -> BuildResult<ValueId> {
         self.pool(name, "AveragePool", x, k, s, p)
     }
 
@@ -193,8 +282,21 @@ impl Builder {
         } else {
             s.remove(axis);
         }
-        let ax = self.const_i64(&format!("{name}.axes"), vec![axis as i64]);
-        self.op(name, op, &[x, ax], vec![a("keepdims", Attr::Int(keepdims as i64))], s)
+        let keep = a("keepdims", Attr::Int(keepdims as i64));
+        // At opset 17 only ReduceSum takes its axes as an input (since 13); the other reductions
+        // still take an `axes` attribute (they move to an input at opset 18).
+        if op == "ReduceSum" {
+            let ax = self.const_i64(&format!("{name}.axes"), vec![axis as i64]);
+            self.op(name, op, &[x, ax], vec![keep], s)
+        } else {
+            self.op(
+                name,
+                op,
+                &[x],
+                vec![keep, a("axes", ints(&[axis as i64]))],
+                s,
+            )
+        }
     }
 
     pub fn reduce_sum(&mut self, name: &str, x: ValueId, axis: usize, keepdims: bool) -> ValueId {
@@ -214,10 +316,20 @@ impl Builder {
     }
 
     /// A node of one of our ops, attributes written explicitly.
-    pub fn daf(&mut self, name: &str, op: &DafOp, inputs: &[Option<ValueId>]) -> BuildResult<ValueId> {
-        let shapes: Vec<Option<Vec<Dim>>> = inputs.iter().map(|i| i.map(|v| self.shape(v).to_vec())).collect();
+    pub fn daf(
+        &mut self,
+        name: &str,
+        op: &DafOp,
+        inputs: &[Option<ValueId>],
+    ) -> BuildResult<ValueId> {
+        let shapes: Vec<Option<Vec<Dim>>> = inputs
+            .iter()
+            .map(|i| i.map(|v| self.shape(v).to_vec()))
+            .collect();
         let refs: Vec<Option<&[Dim]>> = shapes.iter().map(|s| s.as_deref()).collect();
-        let out = op.infer_shape(&refs).map_err(|e| BuildError::new(name, e.to_string()))?;
+        let out = op
+            .infer_shape(&refs)
+            .map_err(|e| BuildError::new(name, e.to_string()))?;
         let attrs = op
             .attributes()
             .into_iter()
@@ -235,6 +347,13 @@ impl Builder {
         while ins.last() == Some(&None) {
             ins.pop();
         }
-        Ok(self.node(name, op.op_type(), DOMAIN, &ins, attrs, vec![(crate::ir::DType::F32, out)])[0])
+        Ok(self.node(
+            name,
+            op.op_type(),
+            DOMAIN,
+            &ins,
+            attrs,
+            vec![(crate::ir::DType::F32, out)],
+        )[0])
     }
 }

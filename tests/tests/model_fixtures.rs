@@ -1,0 +1,56 @@
+//! Every variant end to end: the fixture weights (regenerated with the reference's numpy script
+//! as safetensors) exported by dafc at the fixture's size, run under tract and under onnxruntime
+//! with dafc's kernels, compared with the real PyTorch output on the three statistics of the
+//! reference README §6.
+
+use dafc_conformance::models::{
+    bounds, export_fixture_model, fixture_io, fixture_weights, stats, within, Flavour,
+};
+use dafc_models::zoo::Variant;
+use dafc_runtime::{Backend, Session, SessionOptions};
+
+fn check(name: &str) {
+    let v = Variant::parse(name).unwrap();
+    let weights = fixture_weights(v, None).unwrap();
+    let model = export_fixture_model(v, &weights, Flavour::default())
+        .unwrap_or_else(|e| panic!("{v}: export: {e:#}"));
+    let (inputs, oshape, want) = fixture_io(v).unwrap();
+    let b = bounds(v);
+    let mut failures = Vec::new();
+    for backend in [Backend::Tract, Backend::Ort] {
+        let mut s = Session::load(
+            &model,
+            SessionOptions {
+                backend,
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{v} {backend:?}: {e:#}"));
+        let t = std::time::Instant::now();
+        let out = s
+            .run(inputs.clone())
+            .unwrap_or_else(|e| panic!("{v} {backend:?}: {e:#}"));
+        let (_, shape, got) = &out[0];
+        assert_eq!(shape, &oshape, "{v} {backend:?}: output shape");
+        let st = stats(got, &want);
+        println!(
+            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s)",
+            t.elapsed().as_secs_f64()
+        );
+        if !within(st, b) {
+            failures.push(format!("{backend:?}: {st} exceeds {b}"));
+        }
+    }
+    assert!(failures.is_empty(), "{v}: {}", failures.join("; "));
+}
+
+macro_rules! variants {
+    ($($t:ident => $n:literal),* $(,)?) => { $( #[test] fn $t() { check($n); } )* };
+}
+
+variants! {
+    dispnetc_none => "dispnetc", dispnetc_sabf => "dispnetc-sabf", dispnetc_dfn => "dispnetc-dfn", dispnetc_pac => "dispnetc-pac", dispnetc_sga => "dispnetc-sga",
+    gcnet_none => "gcnet", gcnet_sabf => "gcnet-sabf", gcnet_dfn => "gcnet-dfn", gcnet_pac => "gcnet-pac", gcnet_sga => "gcnet-sga",
+    psmnet_none => "psmnet", psmnet_sabf => "psmnet-sabf", psmnet_dfn => "psmnet-dfn", psmnet_pac => "psmnet-pac", psmnet_sga => "psmnet-sga",
+    ganet_none => "ganet", ganet_sabf => "ganet-sabf", ganet_dfn => "ganet-dfn", ganet_pac => "ganet-pac",
+}
