@@ -114,16 +114,17 @@ impl StateDict {
 
 /// Which format these bytes are in, from their first bytes.
 pub fn detect(bytes: &[u8]) -> Option<FileKind> {
+    // safetensors: an 8-byte length, then the JSON header, which opens with '{'. Checked
+    // first: the length's low byte may well be 0x80, the legacy format's first byte.
+    if bytes.len() >= 9 && bytes[8] == b'{' {
+        return Some(FileKind::Safetensors);
+    }
     if bytes.starts_with(b"PK\x03\x04") || bytes.starts_with(b"PK\x05\x06") {
         return Some(FileKind::TorchZip);
     }
     // Legacy torch files open with a pickle (PROTO 2) of the long magic number.
     if bytes.first() == Some(&0x80) {
         return Some(FileKind::TorchLegacy);
-    }
-    // safetensors: an 8-byte length then the JSON header, which opens with '{'.
-    if bytes.len() >= 9 && bytes[8] == b'{' {
-        return Some(FileKind::Safetensors);
     }
     None
 }
@@ -183,6 +184,19 @@ mod tests {
         sd.insert("module.c".into(), entry(3.0), "t").unwrap();
         assert!(!sd.strip_data_parallel_prefix());
         assert!(sd.get("module.c").is_some());
+    }
+
+    #[test]
+    fn a_safetensors_header_of_128_bytes_is_not_mistaken_for_a_pickle() {
+        let bytes: Vec<u8> = (0..200)
+            .map(|n| {
+                let meta = [("pad".to_string(), "x".repeat(n))];
+                crate::safetensors::encode(&StateDict::new(), &meta).unwrap()
+            })
+            .find(|b| b[0] == 0x80)
+            .unwrap();
+        assert_eq!(detect(&bytes), Some(FileKind::Safetensors));
+        assert_eq!(load_bytes(&bytes, "m").unwrap().1, FileKind::Safetensors);
     }
 
     #[test]

@@ -121,3 +121,37 @@ fn state_dict_key_is_preferred_over_model() {
     let (sd, _) = load_bytes(&bytes, "c.pt").unwrap();
     assert_eq!(sd.get("a").unwrap().data, TensorData::I64(vec![5]));
 }
+
+#[test]
+fn numpy_scalars_next_to_the_state_dict_are_ignored() {
+    // {'state_dict': OrderedDict(w=...), 'best_epe': numpy.float64(1.5)} as pickle writes it
+    let mut p = Pickler::new();
+    p.op(b'}').mark().str("state_dict").ordered_dict().mark();
+    p.str("w").contiguous("FloatStorage", "0", &[1]).op(b'u');
+    p.str("best_epe").global("numpy.core.multiarray", "scalar");
+    p.global("numpy", "dtype")
+        .str("f8")
+        .op(0x89)
+        .op(0x88)
+        .op(0x87)
+        .op(b'R');
+    p.mark()
+        .int(3)
+        .str("<")
+        .op(b'N')
+        .op(b'N')
+        .op(b'N')
+        .int(-1)
+        .int(-1)
+        .int(0)
+        .op(b't')
+        .op(b'b');
+    p.global("_codecs", "encode")
+        .str("\u{0}\u{0}\u{0}\u{0}\u{0}\u{0}\u{f8}?")
+        .str("latin1");
+    p.op(0x86).op(b'R').op(0x86).op(b'R');
+    p.op(b'u');
+    let bytes = zip_checkpoint(&p.stop(), &[("0", &f32_bytes(&[2.0]))]);
+    let (sd, _) = load_bytes(&bytes, "np.pt").unwrap();
+    assert_eq!(sd.get("w").unwrap().data, TensorData::F32(vec![2.0]));
+}

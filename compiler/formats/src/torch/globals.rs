@@ -21,6 +21,11 @@ pub enum Global {
     Set,
     /// `torch.device`, which `map_location`-style metadata may hold.
     Device,
+    /// Names that only ever rebuild plain data next to the state_dict, such as the numpy
+    /// scalars training scripts save as `best_epe` (`numpy.core.multiarray.scalar`,
+    /// `numpy.dtype`, and `_codecs.encode` for their bytes). Accepted so those checkpoints
+    /// load; the values are never looked into, and nothing is called.
+    InertData(&'static str),
 }
 
 /// Look a GLOBAL / STACK_GLOBAL name up in the allow-list.
@@ -32,6 +37,11 @@ pub fn resolve(module: &str, name: &str) -> Option<Global> {
         ("torch._utils", "_rebuild_parameter_with_state") => Global::RebuildParameter,
         ("builtins" | "__builtin__", "set" | "frozenset") => Global::Set,
         ("torch", "device") => Global::Device,
+        ("numpy.core.multiarray" | "numpy._core.multiarray", "scalar") => {
+            Global::InertData("numpy scalar")
+        }
+        ("numpy", "dtype") => Global::InertData("numpy dtype"),
+        ("_codecs", "encode") => Global::InertData("encoded bytes"),
         ("torch", storage) => Global::StorageType(storage_dtype(storage)?),
         _ => return None,
     })
@@ -103,6 +113,7 @@ pub fn call(g: Global, args: &[Id], objects: &[Obj]) -> Result<Built, String> {
             _ => Err("set() with more than one argument".into()),
         },
         Global::Device => Ok(Built::New(Obj::Opaque("torch.device"))),
+        Global::InertData(what) => Ok(Built::New(Obj::Opaque(what))),
         Global::RebuildParameter => match args.first().map(|&id| (id, get(objects, id))) {
             Some((id, Obj::Tensor(_))) => Ok(Built::Same(id)),
             Some((_, other)) => Err(format!(
