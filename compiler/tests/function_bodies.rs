@@ -545,3 +545,114 @@ fn present_inputs_follow_the_nodes_and_reject_mixed_arity() {
         "one flag per schema input"
     );
 }
+
+/// `dafc export` (the library call behind the CLI) embeds one body per custom op used, equal to
+/// the body built from that op's node attributes; and a whole network (GANet-SABF, which uses
+/// ConcatCostVolume, SegAwareBilateralFilter, SemiGlobalAggregation, LocalGuidedAggregation)
+/// runs through its bodies under stock onnxruntime, matching the run with dafc's kernels within
+/// the spec's end-to-end target of 1e-3 px (`spec/ops.md` §9.2) when libdafc_ort.so is built.
+#[test]
+fn exported_models_embed_the_bodies_and_run_on_stock_onnxruntime() {
+    use dafc::export::{export, ExportRequest};
+    use dafc_models::ir::Dim;
+    use dafc_models::zoo::{Settings, Variant};
+    let small = |variant: &str, h: usize, w: usize| -> ModelProto {
+        let settings = Settings {
+            max_disp: 48,
+            height: Dim::Known(h),
+            width: Dim::Known(w),
+            ..Default::default()
+        };
+        let req = ExportRequest::new(Variant::parse(variant).unwrap(), settings);
+        let report =
+            export(&req, &mut |_| {}).unwrap_or_else(|e| panic!("export {variant}: {e:#}"));
+        ModelProto::parse_from_bytes(&report.bytes).unwrap()
+    };
+    let cases = [
+        ("dispnetc-sga", 64, 128),
+        ("dispnetc-dfn", 64, 128),
+        ("psmnet-pac", 256, 256),
+        ("ganet-sabf", 96, 96),
+    ];
+    let mut ganet = None;
+    for (variant, h, w) in cases {
+        let m = small(variant, h, w);
+        let mut used: Vec<&str> = Vec::new();
+        for n in m.graph.node.iter().filter(|n| n.domain == dafc_ops::DOMAIN) {
+            if !used.contains(&n.op_type.as_str()) {
+                used.push(&n.op_type);
+            }
+        }
+        assert!(!used.is_empty(), "{variant} uses no custom op");
+        let names: Vec<&str> = m.functions.iter().map(|f| f.name.as_str()).collect();
+        assert_eq!(
+            names, used,
+            "{variant}: one body per custom op, in first-use order"
+        );
+        for f in &m.functions {
+            let node = m.graph.node.iter().find(|n| n.op_type == f.name).unwrap();
+            let op = DafOp::from_attributes(&node.op_type, &NodeAttrs(node)).unwrap();
+            let present = functions::present_inputs(&m.graph.node, &f.name).unwrap();
+            assert_eq!(
+                Some(f),
+                functions::body(&op, &present).unwrap().as_ref(),
+                "{variant}: body of {}",
+                f.name
+            );
+        }
+        if variant == "ganet-sabf" {
+            ganet = Some(m);
+        }
+    }
+    let py = require_python!();
+    let m = ganet.unwrap();
+    let mut rng = Rng(7);
+    let inputs: Vec<(String, Vec<usize>, Vec<f32>)> = ["left", "right"]
+        .iter()
+        .map(|n| {
+            (
+                n.to_string(),
+                vec![1, 3, 96, 96],
+                rng.fill(3 * 96 * 96, 1.5),
+            )
+        })
+        .collect();
+    let bodies = run_ort(&py, &m, &inputs, "export_ganet_sabf").unwrap();
+    assert_eq!(bodies.0, vec![1, 96, 96]);
+    assert!(
+        bodies.1.iter().all(|v| v.is_finite()),
+        "non-finite disparity through the bodies"
+    );
+    let lib = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/release/libdafc_ort.so");
+    if !lib.exists() {
+        eprintln!("SKIPPED (kernel comparison only): {} is not built; the bodies ran but were not compared", lib.display());
+        return;
+    }
+    let dir = work_dir("export_ganet_sabf");
+    let mut cmd = Command::new(&py);
+    cmd.arg(script())
+        .arg("--kernels")
+        .arg(&lib)
+        .arg(dir.join("model.onnx"))
+        .arg(dir.join("kernels.npy"));
+    for (name, _, _) in &inputs {
+        cmd.arg(format!(
+            "{name}={}",
+            dir.join(format!("in_{name}.npy")).display()
+        ));
+    }
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kernels = npy::read_f32(dir.join("kernels.npy")).unwrap();
+    let err = bodies
+        .1
+        .iter()
+        .zip(&kernels.1)
+        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+    eprintln!("ganet-sabf 96x96, max_disp 48: bodies vs kernels max |err| {err:.3e} px");
+    assert!(err <= 1e-3, "bodies vs kernels: {err} px");
+}
