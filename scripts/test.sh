@@ -25,8 +25,8 @@ step "cargo build --release --workspace"
 cargo build --release --workspace
 test -f target/release/libdafc_ort.so || { echo "target/release/libdafc_ort.so was not built" >&2; exit 1; }
 
-step "cargo test --release --workspace"
-cargo test --release --workspace
+step "cargo test --release --workspace (all test binaries, even after a failure)"
+cargo test --release --workspace --no-fail-fast
 
 step "Python onnxruntime with libdafc_ort.so"
 # The script prints one line per test and a final "N passed, N failed" line.
