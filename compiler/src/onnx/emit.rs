@@ -159,15 +159,22 @@ pub fn emit(graph: &Graph, weights: &Weights, opts: &EmitOptions) -> Result<Emit
         }
         g.node.push(node);
     }
-    // Shapes of custom-op outputs: onnxruntime cannot infer them, and the next node needs them.
+    // Shapes of custom-op outputs: onnxruntime cannot infer them, and the next node needs at
+    // least their rank. Inner symbolic sizes (H/4...) are left unstated: a runtime that binds
+    // the input sizes (tract) would otherwise have to unify its own symbols with ours.
     for n in graph.nodes.iter().filter(|n| n.domain == dafc_ops::DOMAIN) {
         for &o in &n.outputs {
             let v = graph.value(o);
-            g.value_info.push(proto::value_info(
-                &v.name,
-                elem(v.dtype),
-                Some(v.shape.iter().map(dim_proto).collect()),
-            ));
+            let dims = v
+                .shape
+                .iter()
+                .map(|d| {
+                    d.known()
+                        .map_or(DimProto::Unknown, |k| DimProto::Value(k as i64))
+                })
+                .collect();
+            g.value_info
+                .push(proto::value_info(&v.name, elem(v.dtype), Some(dims)));
         }
     }
     for &i in &graph.inputs {

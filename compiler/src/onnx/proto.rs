@@ -105,6 +105,8 @@ pub fn meta(key: &str, value: &str) -> StringStringEntryProto {
 pub enum DimProto {
     Value(i64),
     Param(String),
+    /// Rank known, size not stated.
+    Unknown,
 }
 
 pub fn value_info(name: &str, elem: DataType, dims: Option<Vec<DimProto>>) -> ValueInfoProto {
@@ -116,10 +118,11 @@ pub fn value_info(name: &str, elem: DataType, dims: Option<Vec<DimProto>>) -> Va
         let dim = dims
             .into_iter()
             .map(|d| Dimension {
-                value: Some(match d {
-                    DimProto::Value(v) => dimension::Value::DimValue(v),
-                    DimProto::Param(p) => dimension::Value::DimParam(p),
-                }),
+                value: match d {
+                    DimProto::Value(v) => Some(dimension::Value::DimValue(v)),
+                    DimProto::Param(p) => Some(dimension::Value::DimParam(p)),
+                    DimProto::Unknown => None,
+                },
                 ..Default::default()
             })
             .collect();

@@ -1,8 +1,8 @@
 //! The tract backend of [`crate::Session`].
 //!
-//! A model whose inputs have symbolic dims is optimized once with the symbols (tract resolves
-//! them per run). If that fails, the plan is built per set of concrete input shapes, at first
-//! run with those shapes, by fixing the input facts from the actual inputs.
+//! A model with concrete input shapes is optimized once at load. A model whose inputs have
+//! symbolic dims gets a plan per set of concrete input shapes, built at the first run with those
+//! shapes by fixing the input facts from the actual inputs.
 
 use super::{onnx_with_dafc_ops, set_threads};
 use crate::kernels::Threads;
@@ -20,9 +20,9 @@ pub struct TractBackend {
     label: String,
     model: InferenceModel,
     threads: Threads,
-    /// A plan valid for every input shape (static model, or symbols that tract carried through).
+    /// The plan of a model with concrete input shapes.
     general: Option<Plan>,
-    /// Plans specialised to concrete input shapes, when `general` could not be built.
+    /// Plans specialised to concrete input shapes, for a model with symbolic inputs.
     by_shape: HashMap<Vec<Vec<usize>>, Plan>,
     pub inputs: Vec<IoInfo>,
     pub outputs: Vec<IoInfo>,
@@ -82,11 +82,14 @@ impl TractBackend {
                 .as_ref()
                 .is_some_and(|s| s.iter().all(|d| d.as_known().is_some()))
         });
-        let general = match optimize(model.clone(), threads) {
-            Ok(p) => Some(p),
-            // With concrete inputs nothing will change at run time: this is the load error.
-            Err(e) if concrete => return Err(anyhow!("model {label}: {e:#}")),
-            Err(_) => None,
+        // A symbolic model gets a plan per concrete input shape, built at the first run with
+        // that shape: tract 0.23 optimizes symbolic plans that can fail at run time
+        // ("Undetermined symbol in expression: N" in a Resize whose sizes come from Shape), and
+        // concrete plans are also the faster ones.
+        let general = if concrete {
+            Some(optimize(model.clone(), threads).map_err(|e| anyhow!("model {label}: {e:#}"))?)
+        } else {
+            None
         };
         Ok(TractBackend {
             label: label.to_string(),
