@@ -9,6 +9,17 @@
 //! - [`torch`]: PyTorch checkpoints (zip and legacy), through a restricted unpickler;
 //! - [`state_dict`]: the [`StateDict`] they all produce, and [`load`], which picks the reader
 //!   from the file's bytes.
+//!
+//! ```no_run
+//! // a .pth / .pt / .tar checkpoint (zip or legacy) or a .safetensors file, by content
+//! let sd = dafc_formats::load("checkpoints/gcnet_none.tar")?; // `module.` already stripped
+//! for (name, entry) in sd.iter() {
+//!     println!("{name}: {} {:?}", entry.dtype, entry.shape);
+//! }
+//! let w = sd.get("convbn0.0.weight").and_then(|e| e.data.as_f32());
+//! # let _ = w;
+//! # Ok::<(), dafc_formats::FormatError>(())
+//! ```
 
 pub mod dtype;
 pub mod error;

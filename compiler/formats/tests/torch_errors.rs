@@ -235,6 +235,14 @@ fn structural_errors_name_the_problem() {
         &err(&z, "crc.pt"),
         &["entry 'archive/data/0'", "cannot be read"],
     );
+    // an entry marked deflate-compressed (torch never writes those)
+    let mut z = zip_checkpoint(&state_dict_pickle(&[]), &[]);
+    let local = z.windows(4).position(|w| w == b"PK\x03\x04").unwrap();
+    let central = z.windows(4).position(|w| w == b"PK\x01\x02").unwrap();
+    z[local + 8] = 8;
+    z[central + 10] = 8;
+    let e = err(&z, "deflate.pt");
+    assert_has(&e, &["deflate.pt", "entry 'archive/data.pkl'"]);
 }
 
 #[test]
