@@ -8,14 +8,17 @@
 
 use crate::weights::Weights;
 use dafc_models::ir::{Attr, DType, Graph, Param, ParamRole, Value, ValueId};
+use std::collections::HashMap;
 
 /// Fold every BatchNorm whose input is a Conv/ConvTranspose output read by nothing else.
 /// Returns how many were folded.
 pub fn run(g: &mut Graph, w: &mut Weights) -> usize {
     let mut folded = 0;
     let mut i = 0;
+    // Siamese feature extractors apply one conv+BN to both images: fold each pair once.
+    let mut done: HashMap<(String, String), (ValueId, ValueId)> = HashMap::new();
     while i < g.nodes.len() {
-        if g.nodes[i].op_type == "BatchNormalization" && try_fold(g, w, i) {
+        if g.nodes[i].op_type == "BatchNormalization" && try_fold(g, w, i, &mut done) {
             g.nodes.remove(i);
             folded += 1;
         } else {
@@ -34,7 +37,7 @@ fn param_name(g: &Graph, v: Option<ValueId>) -> Option<String> {
 }
 
 /// Folds BN node `bn` into its producer; on success the caller removes the BN node.
-fn try_fold(g: &mut Graph, w: &mut Weights, bn: usize) -> bool {
+fn try_fold(g: &mut Graph, w: &mut Weights, bn: usize, done: &mut HashMap<(String, String), (ValueId, ValueId)>) -> bool {
     let node = &g.nodes[bn];
     let Some(x) = node.inputs[0] else {
         return false;
@@ -59,6 +62,11 @@ fn try_fold(g: &mut Graph, w: &mut Weights, bn: usize) -> bool {
     let Some(wname) = param_name(g, g.nodes[conv].inputs[1]) else {
         return false;
     };
+    let key = (wname.clone(), names[0].clone());
+    if let Some(&(wv, bv)) = done.get(&key) {
+        rewire(g, conv, bn, wv, bv);
+        return true;
+    }
     let get = |n: &str| w.values.get(n).cloned();
     let (Some(gamma), Some(beta), Some(mean), Some(var), Some(mut weight)) = (
         get(&names[0]),
@@ -108,13 +116,19 @@ fn try_fold(g: &mut Graph, w: &mut Weights, bn: usize) -> bool {
         bias,
         ParamRole::Bias,
     );
+    done.insert(key, (wv, bv));
+    rewire(g, conv, bn, wv, bv);
+    true
+}
+
+/// Make `conv` read the folded weight and bias and write the BN node's output.
+fn rewire(g: &mut Graph, conv: usize, bn: usize, wv: ValueId, bv: ValueId) {
     let bn_out = g.nodes[bn].outputs[0];
     let cn = &mut g.nodes[conv];
     cn.inputs.truncate(2);
     cn.inputs[1] = Some(wv);
     cn.inputs.push(Some(bv));
     cn.outputs[0] = bn_out;
-    true
 }
 
 fn new_param(
