@@ -13,3 +13,5 @@ pub mod tract;
 
 pub use kernels::{run, run_into, Threads};
 pub use session::{Backend, IoInfo, NamedTensor, Session, SessionOptions};
+/// The ndarray version that tract and ort use (for [`Session::run_arrays`]).
+pub use tract_onnx::prelude::tract_ndarray as ndarray;

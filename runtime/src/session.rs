@@ -17,6 +17,7 @@ use dafc_ops::shape::fmt_shape;
 use dafc_ops::Dim;
 use std::collections::HashMap;
 use std::path::Path;
+use tract_onnx::prelude::tract_ndarray::{ArrayD, IxDyn};
 
 /// A named f32 tensor: name, shape, row-major data.
 pub type NamedTensor = (String, Vec<usize>, Vec<f32>);
@@ -126,6 +127,31 @@ impl Session {
             #[cfg(feature = "ort")]
             Inner::Ort(b) => b.run(ordered),
         }
+    }
+
+    /// [`Session::run`] with ndarray arrays (tract's and ort's ndarray, re-exported as
+    /// [`crate::ndarray`]).
+    pub fn run_arrays(
+        &mut self,
+        inputs: Vec<(String, ArrayD<f32>)>,
+    ) -> Result<Vec<(String, ArrayD<f32>)>> {
+        let inputs = inputs
+            .into_iter()
+            .map(|(name, a)| {
+                let shape = a.shape().to_vec();
+                // Standard layout first, so the flat data is row-major.
+                let data = a.as_standard_layout().iter().copied().collect();
+                (name, shape, data)
+            })
+            .collect();
+        self.run(inputs)?
+            .into_iter()
+            .map(|(name, shape, data)| {
+                let a = ArrayD::from_shape_vec(IxDyn(&shape), data)
+                    .map_err(|e| anyhow!("model {}: output {name}: {e}", self.label))?;
+                Ok((name, a))
+            })
+            .collect()
     }
 
     /// Names, sizes and shapes against the model's declaration; symbols must agree across inputs.

@@ -24,3 +24,27 @@ fn dump_contract_references_for_python() {
             .unwrap();
     }
 }
+
+/// The ndarray face of `Session` gives the same result as the Vec one.
+#[test]
+fn run_arrays_matches_run() {
+    use dafc_runtime::ndarray::{ArrayD, IxDyn};
+    use dafc_runtime::{Session, SessionOptions};
+    let case = &op_cases()[0];
+    let mut s = Session::load(case.model_path(), SessionOptions::default()).unwrap();
+    let arrays = case
+        .inputs
+        .iter()
+        .map(|(n, sh, d)| {
+            (
+                n.clone(),
+                ArrayD::from_shape_vec(IxDyn(sh), d.clone()).unwrap(),
+            )
+        })
+        .collect();
+    let out = s.run_arrays(arrays).unwrap();
+    let want = s.run(case.inputs.clone()).unwrap();
+    assert_eq!(out[0].0, want[0].0);
+    assert_eq!(out[0].1.shape(), &want[0].1[..]);
+    assert_eq!(out[0].1.iter().copied().collect::<Vec<_>>(), want[0].2);
+}
