@@ -1,0 +1,392 @@
+//! The `dafc` command line as a user meets it: listing, exporting, inspecting, running, and the
+//! error messages (with a non-zero exit that is not a panic's 101) for bad input.
+
+use dafc_conformance::models::{fixture_weights, work_dir};
+use dafc_formats::state_dict::{self, Entry, StateDict};
+use dafc_models::zoo::Variant;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `dafc` binary of this build (`target/<profile>/dafc`, next to the `deps/` folder this test
+/// runs from; `cargo test --workspace` and `scripts/test.sh` build it).
+fn dafc() -> Command {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().and_then(Path::parent).unwrap().join("dafc");
+    assert!(
+        bin.exists(),
+        "{} is missing: cargo build -p dafc first",
+        bin.display()
+    );
+    Command::new(bin)
+}
+
+fn run(args: &[&str]) -> Output {
+    dafc().args(args).output().expect("run dafc")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string()
+}
+
+/// A failure a user can read: exit code 1 (not a panic's 101), the message names the problem.
+fn assert_fails_with(o: &Output, parts: &[&str]) {
+    assert_eq!(o.status.code(), Some(1), "exit code; stderr: {}", stderr(o));
+    let e = stderr(o);
+    assert!(!e.contains("panicked"), "panic: {e}");
+    for p in parts {
+        assert!(e.contains(p), "stderr lacks {p:?}: {e}");
+    }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    work_dir().join(format!("cli_{}_{name}", std::process::id()))
+}
+
+#[test]
+fn list_shows_the_19_variants_and_the_paper_counts() {
+    let o = run(&["list"]);
+    assert!(o.status.success());
+    let s = stdout(&o);
+    for v in Variant::all() {
+        assert!(
+            s.lines().any(|l| l.starts_with(&format!("{} ", v.name()))),
+            "{v} missing:\n{s}"
+        );
+    }
+    assert!(
+        s.contains("47,239,460") && s.contains("45,187,860"),
+        "dispnetc-sga reference vs paper count:\n{s}"
+    );
+    assert!(s.contains("2,051,600"));
+}
+
+#[test]
+fn export_then_inspect_a_small_model() {
+    let out = tmp("dispnetc.onnx");
+    let o = run(&[
+        "export",
+        "dispnetc-pac",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("synthetic weights"),
+        "says the weights are synthetic"
+    );
+    let s = stdout(&o);
+    assert!(
+        s.contains("custom ops   Correlation1D, PixelAdaptiveConv"),
+        "{s}"
+    );
+    let o = run(&["inspect", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = stdout(&o);
+    for p in [
+        "left",
+        "[1,3,64,128]",
+        "disparity",
+        "ai.dafstereo:1",
+        "PixelAdaptiveConv kernel_size=5 dilation=2 padding=4",
+        "function bodies: ai.dafstereo::Correlation1D",
+        "dafc.variant = dispnetc-pac",
+    ] {
+        assert!(s.contains(p), "inspect lacks {p:?}:\n{s}");
+    }
+}
+
+#[test]
+fn bad_cli_input_gets_a_clear_message() {
+    let out = tmp("x.onnx");
+    let o = out.to_str().unwrap();
+    assert_fails_with(
+        &run(&["export", "dispnet-sga", "-o", o]),
+        &["unknown variant 'dispnet-sga'", "dispnetc-sga"],
+    );
+    assert_fails_with(
+        &run(&[
+            "export", "ganet", "--height", "100", "--width", "192", "-o", o,
+        ]),
+        &["input height 100", "multiple of 48"],
+    );
+    assert_fails_with(
+        &run(&[
+            "export", "psmnet", "--height", "128", "--width", "256", "-o", o,
+        ]),
+        &["at least 256"],
+    );
+    assert_fails_with(
+        &run(&["export", "gcnet", "--height", "64", "-o", o]),
+        &["both --height and --width"],
+    );
+    assert_fails_with(
+        &run(&[
+            "export",
+            "gcnet",
+            "--max-disp",
+            "190",
+            "--height",
+            "64",
+            "--width",
+            "64",
+            "-o",
+            o,
+        ]),
+        &["max disparity 190"],
+    );
+    assert_fails_with(
+        &run(&["export", "gcnet", "-o", "/nonexistent-dir/x.onnx"]),
+        &["cannot write /nonexistent-dir/x.onnx", "does not exist"],
+    );
+    assert_fails_with(
+        &run(&[
+            "export",
+            "gcnet",
+            "--weights",
+            "/nonexistent.pth",
+            "--height",
+            "64",
+            "--width",
+            "64",
+            "-o",
+            o,
+        ]),
+        &["cannot read weights /nonexistent.pth"],
+    );
+    // not an ONNX file
+    let junk = tmp("junk.onnx");
+    std::fs::write(&junk, b"definitely not protobuf \xff\xff\xff").unwrap();
+    assert_fails_with(
+        &run(&["inspect", junk.to_str().unwrap()]),
+        &["junk.onnx", "not a valid ONNX model"],
+    );
+    assert_fails_with(
+        &run(&[
+            "run",
+            junk.to_str().unwrap(),
+            "--input",
+            "x=/nonexistent.npy",
+            "--output-dir",
+            "/tmp",
+        ]),
+        &["nonexistent.npy"],
+    );
+}
+
+fn write_sd(path: &Path, entries: Vec<(String, Entry)>) {
+    let mut sd = StateDict::new();
+    for (n, e) in entries {
+        sd.insert(n, e, "test").unwrap();
+    }
+    dafc_formats::safetensors::write(path, &sd, &[]).unwrap();
+}
+
+#[test]
+fn weight_binding_errors_name_the_keys_and_shapes() {
+    let v = Variant::parse("gcnet").unwrap();
+    let good = state_dict::load(fixture_weights(v, None).unwrap())
+        .unwrap()
+        .into_entries();
+    let out = tmp("w.onnx");
+    let export = |w: &Path| {
+        run(&[
+            "export",
+            "gcnet",
+            "--weights",
+            w.to_str().unwrap(),
+            "--height",
+            "64",
+            "--width",
+            "64",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+    };
+
+    // a missing key
+    let missing = tmp("missing.safetensors");
+    write_sd(
+        &missing,
+        good.iter()
+            .filter(|(n, _)| n != "conv1.weight")
+            .cloned()
+            .collect(),
+    );
+    assert_fails_with(
+        &export(&missing),
+        &["missing.safetensors", "1 missing key(s): conv1.weight"],
+    );
+    // ... which --allow-missing accepts
+    let o = run(&[
+        "export",
+        "gcnet",
+        "--weights",
+        missing.to_str().unwrap(),
+        "--allow-missing",
+        "--height",
+        "64",
+        "--width",
+        "64",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    // an unexpected key
+    let extra = tmp("extra.safetensors");
+    let mut e = good.clone();
+    e.push(("head.fc.weight".into(), good[0].1.clone()));
+    write_sd(&extra, e);
+    assert_fails_with(&export(&extra), &["1 unexpected key(s): head.fc.weight"]);
+
+    // a wrong shape
+    let shaped = tmp("shape.safetensors");
+    let e: Vec<(String, Entry)> = good
+        .iter()
+        .map(|(n, en)| {
+            if n == "conv1.bias" {
+                let mut en = en.clone();
+                en.shape = vec![en.numel(), 1];
+                (n.clone(), en)
+            } else {
+                (n.clone(), en.clone())
+            }
+        })
+        .collect();
+    write_sd(&shaped, e);
+    assert_fails_with(
+        &export(&shaped),
+        &["shape mismatch: conv1.bias is [32, 1] in the file, the network needs [32]"],
+    );
+
+    // a truncated file
+    let bytes = std::fs::read(fixture_weights(v, None).unwrap()).unwrap();
+    let cut = tmp("cut.safetensors");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    assert_fails_with(&export(&cut), &["cut.safetensors"]);
+}
+
+/// A pickle that would call `os.system("touch <marker>")` if it were executed, in the legacy
+/// layout (magic, protocol, sys-info, object, storage keys).
+fn hostile_legacy(marker: &Path) -> Vec<u8> {
+    let cmd = format!("touch {}", marker.display());
+    let mut p = Vec::new();
+    let pickle_of = |body: &mut Vec<u8>| {
+        let mut v = vec![0x80, 2];
+        v.append(body);
+        v.push(b'.');
+        v
+    };
+    // magic number 0x1950a86a20f9469cfc6c as LONG1, protocol 1001 as BININT2, {} sys info
+    let mut m = vec![
+        0x8a, 10, 0x6c, 0xfc, 0x9c, 0x46, 0xf9, 0x20, 0x6a, 0xa8, 0x50, 0x19,
+    ];
+    p.extend(pickle_of(&mut m));
+    p.extend(pickle_of(&mut vec![b'M', 0xe9, 0x03]));
+    p.extend(pickle_of(&mut vec![b'}']));
+    let mut obj = b"cos\nsystem\n".to_vec();
+    obj.push(b'X');
+    obj.extend((cmd.len() as u32).to_le_bytes());
+    obj.extend(cmd.as_bytes());
+    obj.extend(b"\x85R"); // TUPLE1, REDUCE
+    p.extend(pickle_of(&mut obj));
+    p.extend(pickle_of(&mut vec![b']']));
+    p
+}
+
+#[test]
+fn a_hostile_pickle_is_refused_and_nothing_runs() {
+    let marker = tmp("pwned");
+    let _ = std::fs::remove_file(&marker);
+    let evil = tmp("evil.pth");
+    std::fs::write(&evil, hostile_legacy(&marker)).unwrap();
+    let o = run(&[
+        "export",
+        "gcnet",
+        "--weights",
+        evil.to_str().unwrap(),
+        "--height",
+        "64",
+        "--width",
+        "64",
+        "-o",
+        tmp("e.onnx").to_str().unwrap(),
+    ]);
+    assert_fails_with(&o, &["evil.pth", "os.system"]);
+    assert!(!marker.exists(), "the pickle's payload ran");
+}
+
+/// The two real PyTorch checkpoints (zip and legacy) give the same model as the safetensors path.
+#[test]
+fn real_checkpoints_import_like_safetensors() {
+    for (file, fixture) in [("gcnet_none.tar", "gcnet"), ("gcnet_pac.pth", "gcnet-pac")] {
+        let v = Variant::parse(fixture).unwrap();
+        let ckpt = dafc_conformance::reference_dir()
+            .join("checkpoints")
+            .join(file);
+        let st = fixture_weights(v, Some("module.")).unwrap();
+        let mut models = Vec::new();
+        for w in [ckpt.as_path(), st.as_path()] {
+            let out = tmp(&format!("{file}.{}.onnx", models.len()));
+            let o = run(&[
+                "export",
+                fixture,
+                "--weights",
+                w.to_str().unwrap(),
+                "--height",
+                "64",
+                "--width",
+                "128",
+                "-o",
+                out.to_str().unwrap(),
+            ]);
+            assert!(o.status.success(), "{file}: {}", stderr(&o));
+            models.push(dafc::onnx::read::read(&out).unwrap());
+        }
+        let inits = |m: &onnx_protobuf::ModelProto| -> Vec<(String, Vec<u8>)> {
+            m.graph
+                .initializer
+                .iter()
+                .map(|t| (t.name.clone(), t.raw_data.clone()))
+                .collect()
+        };
+        assert_eq!(
+            inits(&models[0]),
+            inits(&models[1]),
+            "{file}: initializers differ from the safetensors export"
+        );
+    }
+}
+
+/// `./scripts/demo.sh`, the README's main command, end to end.
+#[test]
+fn the_readme_main_command_works() {
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let o = Command::new("bash")
+        .arg(root.join("scripts/demo.sh"))
+        .current_dir(&root)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "demo.sh failed:\n{}\n{}",
+        stdout(&o),
+        stderr(&o)
+    );
+    let (h, w, disp) = dafc_formats::pfm::read_gray(root.join("out/disparity.pfm")).unwrap();
+    assert_eq!((h, w), (500, 741), "the disparity has the image's size");
+    assert!(
+        disp.iter()
+            .all(|v| v.is_finite() && *v >= 0.0 && *v <= 192.0),
+        "GCNet's softmax regression stays in 0..192"
+    );
+    assert!(root.join("out/disparity.png").exists());
+}
