@@ -16,7 +16,10 @@ use std::collections::HashMap;
 use std::rc::Rc;
 
 /// The opset of the default domain the bodies are written against (the exporter's opset).
+/// The bodies use opset-17 forms (Split without `num_outputs`, ReduceMax `axes` as an
+/// attribute), so a change of the exporter's opset must revisit them: this fails to compile then.
 pub const BODY_OPSET: i64 = 17;
+const _: () = assert!(BODY_OPSET == crate::onnx::emit::OPSET);
 
 /// "To the end" for a Slice `ends` entry.
 pub const END: i64 = i64::MAX;

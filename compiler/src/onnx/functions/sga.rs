@@ -14,7 +14,10 @@
 //!
 //! The flag selects c for every term with `Where`, so the first position is the same 5-term
 //! sum in the same order, and H or W = 1 needs no special case. The d∓1 terms are Concats of
-//! a D−1 slice of A with the first/last plane of c. Mul then Add, in the reference's order.
+//! a D−1 slice of A with the first/last plane of c. Mul then Add, in the reference's order, so
+//! the body reproduces the reference kernel bit for bit on finite data. The max term is a
+//! ReduceMax; for finite data that equals the kernel's first-index argmax followed by a read,
+//! but a NaN in A propagates through ReduceMax where the kernel's strict `<` skips it.
 
 use super::builder::{attr_graph, vi, Builder, END};
 use crate::onnx::proto;
