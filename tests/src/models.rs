@@ -6,6 +6,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use dafc::export::{export, ExportRequest};
 use dafc::onnx::Precision;
 use dafc_models::zoo::{Backbone, Filter, Settings, Variant};
+use dafc_runtime::NamedTensor;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -178,13 +179,22 @@ pub fn within(s: Stats, b: Stats) -> bool {
     s.max <= b.max && s.p999 <= b.p999 && s.mean <= b.mean
 }
 
-/// The fixture's inputs `[(name, shape, data)]` and expected disparity.
-pub fn fixture_io(
-    v: Variant,
-) -> Result<(Vec<(String, Vec<usize>, Vec<f32>)>, Vec<usize>, Vec<f32>)> {
+/// A model-level fixture: the stereo inputs and the reference disparity.
+pub struct FixtureIo {
+    pub inputs: Vec<NamedTensor>,
+    pub output_shape: Vec<usize>,
+    pub output: Vec<f32>,
+}
+
+/// The fixture's inputs and expected disparity.
+pub fn fixture_io(v: Variant) -> Result<FixtureIo> {
     let d = fixture_dir(v);
     let (ls, l) = dafc_formats::npy::read_f32(d.join("input_left.npy"))?;
     let (rs, r) = dafc_formats::npy::read_f32(d.join("input_right.npy"))?;
     let (os, o) = dafc_formats::npy::read_f32(d.join("output.npy"))?;
-    Ok((vec![("left".into(), ls, l), ("right".into(), rs, r)], os, o))
+    Ok(FixtureIo {
+        inputs: vec![("left".into(), ls, l), ("right".into(), rs, r)],
+        output_shape: os,
+        output: o,
+    })
 }

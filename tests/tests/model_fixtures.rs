@@ -14,7 +14,8 @@ fn check(name: &str) {
     let weights = fixture_weights(v, None).unwrap();
     let model = export_fixture_model(v, &weights, Flavour::default())
         .unwrap_or_else(|e| panic!("{v}: export: {e:#}"));
-    let (inputs, oshape, want) = fixture_io(v).unwrap();
+    let io = fixture_io(v).unwrap();
+    let (inputs, oshape, want) = (io.inputs, io.output_shape, io.output);
     let b = bounds(v);
     let mut failures = Vec::new();
     for backend in [Backend::Tract, Backend::Ort] {

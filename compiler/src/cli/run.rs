@@ -6,7 +6,7 @@ use crate::onnx::read;
 use anyhow::{anyhow, bail, Context, Result};
 use dafc_ops::Dim;
 use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 pub fn session_options(runtime: RuntimeArg, threads: Option<usize>) -> SessionOptions {
@@ -97,7 +97,7 @@ fn size_rule(model: &Path) -> Result<(usize, usize)> {
     ))
 }
 
-fn run_stereo(a: &RunArgs, left: &PathBuf, right: &PathBuf, opts: SessionOptions) -> Result<i32> {
+fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> Result<i32> {
     let t0 = Instant::now();
     let l = image::read_rgb(left)?;
     let r = image::read_rgb(right)?;
