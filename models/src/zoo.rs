@@ -37,7 +37,12 @@ pub struct Variant {
 }
 
 impl Backbone {
-    pub const ALL: [Backbone; 4] = [Backbone::DispNetC, Backbone::GCNet, Backbone::PSMNet, Backbone::GANet];
+    pub const ALL: [Backbone; 4] = [
+        Backbone::DispNetC,
+        Backbone::GCNet,
+        Backbone::PSMNet,
+        Backbone::GANet,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -50,7 +55,13 @@ impl Backbone {
 }
 
 impl Filter {
-    pub const ALL: [Filter; 5] = [Filter::None, Filter::Sabf, Filter::Dfn, Filter::Pac, Filter::Sga];
+    pub const ALL: [Filter; 5] = [
+        Filter::None,
+        Filter::Sabf,
+        Filter::Dfn,
+        Filter::Pac,
+        Filter::Sga,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -68,7 +79,11 @@ impl Variant {
     pub fn all() -> Vec<Variant> {
         Backbone::ALL
             .iter()
-            .flat_map(|&backbone| Filter::ALL.iter().map(move |&filter| Variant { backbone, filter }))
+            .flat_map(|&backbone| {
+                Filter::ALL
+                    .iter()
+                    .map(move |&filter| Variant { backbone, filter })
+            })
             .filter(|v| !(v.backbone == Backbone::GANet && v.filter == Filter::Sga))
             .collect()
     }
@@ -90,10 +105,13 @@ impl Variant {
     pub fn parse(s: &str) -> Result<Variant, String> {
         let t = s.trim().to_ascii_lowercase().replace('_', "-");
         let t = t.strip_suffix("-none").unwrap_or(&t).to_string();
-        Variant::all().into_iter().find(|v| v.name() == t).ok_or_else(|| {
-            let names: Vec<String> = Variant::all().iter().map(|v| v.name()).collect();
-            format!("unknown variant '{s}' (known: {})", names.join(", "))
-        })
+        Variant::all()
+            .into_iter()
+            .find(|v| v.name() == t)
+            .ok_or_else(|| {
+                let names: Vec<String> = Variant::all().iter().map(|v| v.name()).collect();
+                format!("unknown variant '{s}' (known: {})", names.join(", "))
+            })
     }
 
     /// Input H and W must be multiples of this (ops.md Q18, reference README §7).
@@ -217,7 +235,11 @@ impl Settings {
         for (what, d) in [("height", self.height), ("width", self.width)] {
             if let Some(n) = d.known() {
                 if n % m != 0 || n < v.min_size() {
-                    return err(format!("input {what} {n} is not allowed: {} needs a multiple of {m}, at least {}", v.name(), v.min_size()));
+                    return err(format!(
+                        "input {what} {n} is not allowed: {} needs a multiple of {m}, at least {}",
+                        v.name(),
+                        v.min_size()
+                    ));
                 }
             }
         }
@@ -226,16 +248,26 @@ impl Settings {
             _ => 4,
         };
         if self.max_disp == 0 || self.max_disp % dmul != 0 {
-            return err(format!("max disparity {} is not allowed: {} needs a positive multiple of {dmul}", self.max_disp, v.name()));
+            return err(format!(
+                "max disparity {} is not allowed: {} needs a positive multiple of {dmul}",
+                self.max_disp,
+                v.name()
+            ));
         }
         if self.kernel_size % 2 == 0 || self.kernel_size == 0 {
-            return err(format!("kernel size {} is not allowed: must be odd", self.kernel_size));
+            return err(format!(
+                "kernel size {} is not allowed: must be odd",
+                self.kernel_size
+            ));
         }
         if self.dilation == 0 {
             return err("dilation 0 is not allowed".to_string());
         }
         if !(self.sigma_s > 0.0 && self.sigma_r > 0.0) {
-            return err(format!("sigma_s {} and sigma_r {} must be > 0", self.sigma_s, self.sigma_r));
+            return err(format!(
+                "sigma_s {} and sigma_r {} must be > 0",
+                self.sigma_s, self.sigma_r
+            ));
         }
         Ok(())
     }

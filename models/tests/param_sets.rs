@@ -30,17 +30,43 @@ fn check(v: Variant) {
         .iter()
         .map(|p| {
             let shape: Vec<String> = p.shape.iter().map(|d| d.to_string()).collect();
-            (p.name.clone(), format!("[{}]", shape.join(",")), p.dtype.torch_name().to_string())
+            (
+                p.name.clone(),
+                format!("[{}]", shape.join(",")),
+                p.dtype.torch_name().to_string(),
+            )
         })
         .collect();
     let reference = reference_keys(v);
-    let missing: Vec<_> = reference.iter().filter(|r| !ours.iter().any(|o| o.0 == r.0)).map(|r| &r.0).collect();
-    let extra: Vec<_> = ours.iter().filter(|o| !reference.iter().any(|r| r.0 == o.0)).map(|o| &o.0).collect();
-    assert!(missing.is_empty() && extra.is_empty(), "{v}: missing {} keys {:?}..., unexpected {} keys {:?}...", missing.len(), &missing[..missing.len().min(8)], extra.len(), &extra[..extra.len().min(8)]);
+    let missing: Vec<_> = reference
+        .iter()
+        .filter(|r| !ours.iter().any(|o| o.0 == r.0))
+        .map(|r| &r.0)
+        .collect();
+    let extra: Vec<_> = ours
+        .iter()
+        .filter(|o| !reference.iter().any(|r| r.0 == o.0))
+        .map(|o| &o.0)
+        .collect();
+    assert!(
+        missing.is_empty() && extra.is_empty(),
+        "{v}: missing {} keys {:?}..., unexpected {} keys {:?}...",
+        missing.len(),
+        &missing[..missing.len().min(8)],
+        extra.len(),
+        &extra[..extra.len().min(8)]
+    );
     for (o, r) in ours.iter().zip(&reference) {
-        assert_eq!(o, r, "{v}: parameter differs (ours vs reference), or the order does");
+        assert_eq!(
+            o, r,
+            "{v}: parameter differs (ours vs reference), or the order does"
+        );
     }
-    assert_eq!(g.learnable_count(), v.reference_param_count(), "{v}: learnable parameter count");
+    assert_eq!(
+        g.learnable_count(),
+        v.reference_param_count(),
+        "{v}: learnable parameter count"
+    );
 }
 
 macro_rules! variant_tests {
@@ -63,7 +89,11 @@ fn nineteen_variants_with_unique_names() {
     for v in &all {
         assert_eq!(Variant::parse(&v.name()).unwrap(), *v);
         assert_eq!(Variant::parse(&v.fixture_name()).unwrap(), *v);
-        assert!(keys_dir().join(format!("{}.keys.tsv", v.fixture_name())).exists());
+        assert!(keys_dir()
+            .join(format!("{}.keys.tsv", v.fixture_name()))
+            .exists());
     }
-    assert!(Variant::parse("ganet-sga").unwrap_err().contains("unknown variant"));
+    assert!(Variant::parse("ganet-sga")
+        .unwrap_err()
+        .contains("unknown variant"));
 }

@@ -37,7 +37,12 @@ fn param_name(g: &Graph, v: Option<ValueId>) -> Option<String> {
 }
 
 /// Folds BN node `bn` into its producer; on success the caller removes the BN node.
-fn try_fold(g: &mut Graph, w: &mut Weights, bn: usize, done: &mut HashMap<(String, String), (ValueId, ValueId)>) -> bool {
+fn try_fold(
+    g: &mut Graph,
+    w: &mut Weights,
+    bn: usize,
+    done: &mut HashMap<(String, String), (ValueId, ValueId)>,
+) -> bool {
     let node = &g.nodes[bn];
     let Some(x) = node.inputs[0] else {
         return false;

@@ -20,7 +20,16 @@ pub struct ConvSpec {
 impl ConvSpec {
     /// `dims`-D conv (2 or 3), kernel k, stride s, padding p, dilation 1, no bias.
     pub fn new(dims: usize, cin: usize, cout: usize, k: usize, s: usize, p: usize) -> Self {
-        ConvSpec { cin, cout, kernel: vec![k; dims], stride: vec![s; dims], pad: vec![p; dims], dilation: vec![1; dims], output_padding: vec![0; dims], bias: false }
+        ConvSpec {
+            cin,
+            cout,
+            kernel: vec![k; dims],
+            stride: vec![s; dims],
+            pad: vec![p; dims],
+            dilation: vec![1; dims],
+            output_padding: vec![0; dims],
+            bias: false,
+        }
     }
     pub fn bias(mut self, b: bool) -> Self {
         self.bias = b;
@@ -67,25 +76,43 @@ pub struct BnSpec {
 
 impl Default for BnSpec {
     fn default() -> Self {
-        BnSpec { formula: BnFormula::Standard, eps: 1e-5 }
+        BnSpec {
+            formula: BnFormula::Standard,
+            eps: 1e-5,
+        }
     }
 }
 
 impl BnSpec {
     /// The GANet-lib SyncBatchNorm of the DAF-SGA blocks (Q14).
     pub fn ganet_sync() -> Self {
-        BnSpec { formula: BnFormula::GanetSync, ..Self::default() }
+        BnSpec {
+            formula: BnFormula::GanetSync,
+            ..Self::default()
+        }
     }
 }
 
 impl Builder {
-    fn check_channels(&self, name: &str, x: ValueId, cin: usize, rank: usize) -> BuildResult<Vec<Dim>> {
+    fn check_channels(
+        &self,
+        name: &str,
+        x: ValueId,
+        cin: usize,
+        rank: usize,
+    ) -> BuildResult<Vec<Dim>> {
         let shape = self.shape(x).to_vec();
         if shape.len() != rank {
-            return Err(BuildError::new(name, format!("expects a rank-{rank} input, got shape {}", fmt(&shape))));
+            return Err(BuildError::new(
+                name,
+                format!("expects a rank-{rank} input, got shape {}", fmt(&shape)),
+            ));
         }
         if shape[1].known() != Some(cin) {
-            return Err(BuildError::new(name, format!("expects {cin} input channels, got shape {}", fmt(&shape))));
+            return Err(BuildError::new(
+                name,
+                format!("expects {cin} input channels, got shape {}", fmt(&shape)),
+            ));
         }
         Ok(shape)
     }
@@ -96,9 +123,27 @@ impl Builder {
         let shape = self.check_channels(name, x, spec.cin, nd + 2)?;
         let mut out = vec![shape[0], Dim::Known(spec.cout)];
         for i in 0..nd {
-            out.push(shape[2 + i].window_out(spec.kernel[i], spec.stride[i], 2 * spec.pad[i], spec.dilation[i]).ok_or_else(|| {
-                BuildError::new(name, format!("input size {} does not fit kernel {} stride {} padding {}", shape[2 + i], spec.kernel[i], spec.stride[i], spec.pad[i]))
-            })?);
+            out.push(
+                shape[2 + i]
+                    .window_out(
+                        spec.kernel[i],
+                        spec.stride[i],
+                        2 * spec.pad[i],
+                        spec.dilation[i],
+                    )
+                    .ok_or_else(|| {
+                        BuildError::new(
+                            name,
+                            format!(
+                                "input size {} does not fit kernel {} stride {} padding {}",
+                                shape[2 + i],
+                                spec.kernel[i],
+                                spec.stride[i],
+                                spec.pad[i]
+                            ),
+                        )
+                    })?,
+            );
         }
         let mut wshape = vec![spec.cout, spec.cin];
         wshape.extend(&spec.kernel);
@@ -111,15 +156,36 @@ impl Builder {
     }
 
     /// `nn.ConvTranspose{2,3}d` named `name` (weight `[cin, cout, k...]`).
-    pub fn conv_transpose(&mut self, name: &str, x: ValueId, spec: &ConvSpec) -> BuildResult<ValueId> {
+    pub fn conv_transpose(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        spec: &ConvSpec,
+    ) -> BuildResult<ValueId> {
         let nd = spec.kernel.len();
         let shape = self.check_channels(name, x, spec.cin, nd + 2)?;
         let mut out = vec![shape[0], Dim::Known(spec.cout)];
         for i in 0..nd {
             out.push(
                 shape[2 + i]
-                    .transposed_out(spec.kernel[i], spec.stride[i], 2 * spec.pad[i], spec.dilation[i], spec.output_padding[i])
-                    .ok_or_else(|| BuildError::new(name, format!("input size {} does not fit transposed kernel {} stride {}", shape[2 + i], spec.kernel[i], spec.stride[i])))?,
+                    .transposed_out(
+                        spec.kernel[i],
+                        spec.stride[i],
+                        2 * spec.pad[i],
+                        spec.dilation[i],
+                        spec.output_padding[i],
+                    )
+                    .ok_or_else(|| {
+                        BuildError::new(
+                            name,
+                            format!(
+                                "input size {} does not fit transposed kernel {} stride {}",
+                                shape[2 + i],
+                                spec.kernel[i],
+                                spec.stride[i]
+                            ),
+                        )
+                    })?,
             );
         }
         let mut wshape = vec![spec.cin, spec.cout];
@@ -135,7 +201,10 @@ impl Builder {
     /// Eval `nn.BatchNorm{2,3}d` named `name`, declaring its five state_dict entries.
     pub fn batch_norm(&mut self, name: &str, x: ValueId, spec: BnSpec) -> BuildResult<ValueId> {
         let shape = self.shape(x).to_vec();
-        let c = shape.get(1).and_then(|d| d.known()).ok_or_else(|| BuildError::new(name, "needs a known channel count"))?;
+        let c = shape
+            .get(1)
+            .and_then(|d| d.known())
+            .ok_or_else(|| BuildError::new(name, "needs a known channel count"))?;
         let first = self.param_len();
         let w = self.param(&join(name, "weight"), &[c], ParamRole::BnWeight);
         let b = self.param(&join(name, "bias"), &[c], ParamRole::BnBias);
@@ -143,12 +212,23 @@ impl Builder {
         let v = self.param(&join(name, "running_var"), &[c], ParamRole::BnVar);
         self.unused_param(&join(name, "num_batches_tracked"), &[], ParamRole::BnCount);
         self.set_bn_formula(first, spec.formula);
-        Ok(self.op(name, "BatchNormalization", &[x, w, b, m, v], vec![("epsilon".into(), Attr::Float(spec.eps))], shape))
+        Ok(self.op(
+            name,
+            "BatchNormalization",
+            &[x, w, b, m, v],
+            vec![("epsilon".into(), Attr::Float(spec.eps))],
+            shape,
+        ))
     }
 
     /// Declare a whole BatchNorm whose output the eval graph never reads.
     pub fn unused_batch_norm(&mut self, name: &str, c: usize) {
-        for (n, role) in [("weight", ParamRole::BnWeight), ("bias", ParamRole::BnBias), ("running_mean", ParamRole::BnMean), ("running_var", ParamRole::BnVar)] {
+        for (n, role) in [
+            ("weight", ParamRole::BnWeight),
+            ("bias", ParamRole::BnBias),
+            ("running_mean", ParamRole::BnMean),
+            ("running_var", ParamRole::BnVar),
+        ] {
             self.unused_param(&join(name, n), &[c], role);
         }
         self.unused_param(&join(name, "num_batches_tracked"), &[], ParamRole::BnCount);

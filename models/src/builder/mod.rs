@@ -11,7 +11,9 @@ mod shapes;
 
 pub use layers::{BnSpec, ConvSpec};
 
-use crate::ir::{Attr, ConstData, DType, Dim, Graph, Node, Param, ParamRole, Symbol, Value, ValueId};
+use crate::ir::{
+    Attr, ConstData, DType, Dim, Graph, Node, Param, ParamRole, Symbol, Value, ValueId,
+};
 use std::collections::{HashMap, HashSet};
 
 /// A network definition went wrong (an option the network cannot take, a size rule broken).
@@ -24,7 +26,10 @@ pub struct BuildError {
 
 impl BuildError {
     pub fn new(node: impl Into<String>, problem: impl Into<String>) -> Self {
-        BuildError { node: node.into(), problem: problem.into() }
+        BuildError {
+            node: node.into(),
+            problem: problem.into(),
+        }
     }
 }
 
@@ -44,7 +49,13 @@ pub struct Builder {
 
 impl Builder {
     pub fn new(name: &str) -> Self {
-        Builder { g: Graph { name: name.to_string(), ..Graph::default() }, ..Builder::default() }
+        Builder {
+            g: Graph {
+                name: name.to_string(),
+                ..Graph::default()
+            },
+            ..Builder::default()
+        }
     }
 
     pub fn finish(self) -> Graph {
@@ -67,7 +78,10 @@ impl Builder {
         if set.insert(name.to_string()) {
             return name.to_string();
         }
-        (1..).map(|i| format!("{name}#{i}")).find(|n| set.insert(n.clone())).expect("infinite")
+        (1..)
+            .map(|i| format!("{name}#{i}"))
+            .find(|n| set.insert(n.clone()))
+            .expect("infinite")
     }
 
     fn new_value(&mut self, name: &str, dtype: DType, shape: Vec<Dim>) -> ValueId {
@@ -80,7 +94,12 @@ impl Builder {
     pub fn input(&mut self, name: &str, shape: Vec<Dim>) -> ValueId {
         let v = self.new_value(name, DType::F32, shape.clone());
         for (axis, d) in shape.iter().enumerate() {
-            if let Dim::Scaled { sym, num: 1, den: 1 } = d {
+            if let Dim::Scaled {
+                sym,
+                num: 1,
+                den: 1,
+            } = d
+            {
                 self.sym_source.entry(*sym).or_insert((v, axis));
             }
         }
@@ -100,19 +119,40 @@ impl Builder {
     /// shares its weights, as in the reference.
     pub fn param(&mut self, name: &str, shape: &[usize], role: ParamRole) -> ValueId {
         if let Some(i) = self.g.params.iter().position(|p| p.name == name) {
-            assert_eq!(self.g.params[i].shape, shape, "parameter {name} declared twice with different shapes");
+            assert_eq!(
+                self.g.params[i].shape, shape,
+                "parameter {name} declared twice with different shapes"
+            );
             if let Some(v) = self.g.params[i].value {
                 return v;
             }
             // declared unused first, read now
-            let (dtype, shape) = (self.g.params[i].dtype, self.g.params[i].shape.iter().map(|&d| Dim::Known(d)).collect());
+            let (dtype, shape) = (
+                self.g.params[i].dtype,
+                self.g.params[i]
+                    .shape
+                    .iter()
+                    .map(|&d| Dim::Known(d))
+                    .collect(),
+            );
             let v = self.new_value(name, dtype, shape);
             self.g.params[i].value = Some(v);
             return v;
         }
-        let dtype = if role == ParamRole::BnCount { DType::I64 } else { DType::F32 };
+        let dtype = if role == ParamRole::BnCount {
+            DType::I64
+        } else {
+            DType::F32
+        };
         let v = self.new_value(name, dtype, shape.iter().map(|&d| Dim::Known(d)).collect());
-        self.g.params.push(Param { name: name.to_string(), shape: shape.to_vec(), dtype, role, value: Some(v), bn_formula: None });
+        self.g.params.push(Param {
+            name: name.to_string(),
+            shape: shape.to_vec(),
+            dtype,
+            role,
+            value: Some(v),
+            bn_formula: None,
+        });
         v
     }
 
@@ -121,8 +161,19 @@ impl Builder {
         if self.g.params.iter().any(|p| p.name == name) {
             return; // declared already (a shared module applied twice)
         }
-        let dtype = if role == ParamRole::BnCount { DType::I64 } else { DType::F32 };
-        self.g.params.push(Param { name: name.to_string(), shape: shape.to_vec(), dtype, role, value: None, bn_formula: None });
+        let dtype = if role == ParamRole::BnCount {
+            DType::I64
+        } else {
+            DType::F32
+        };
+        self.g.params.push(Param {
+            name: name.to_string(),
+            shape: shape.to_vec(),
+            dtype,
+            role,
+            value: None,
+            bn_formula: None,
+        });
     }
 
     pub(crate) fn set_bn_formula(&mut self, from_param: usize, formula: crate::ir::BnFormula) {
@@ -136,7 +187,11 @@ impl Builder {
     }
 
     pub fn const_f32(&mut self, name: &str, shape: &[usize], data: Vec<f32>) -> ValueId {
-        let v = self.new_value(name, DType::F32, shape.iter().map(|&d| Dim::Known(d)).collect());
+        let v = self.new_value(
+            name,
+            DType::F32,
+            shape.iter().map(|&d| Dim::Known(d)).collect(),
+        );
         self.g.constants.push((v, ConstData::F32(data)));
         v
     }
@@ -162,7 +217,11 @@ impl Builder {
             .into_iter()
             .enumerate()
             .map(|(i, (dt, shape))| {
-                let vname = if i == 0 { name.clone() } else { format!("{name}:{i}") };
+                let vname = if i == 0 {
+                    name.clone()
+                } else {
+                    format!("{name}:{i}")
+                };
                 self.new_value(&vname, dt, shape)
             })
             .collect();
@@ -178,7 +237,14 @@ impl Builder {
     }
 
     /// A single-output f32 node of the default domain.
-    pub fn op(&mut self, name: &str, op_type: &str, inputs: &[ValueId], attrs: Vec<(String, Attr)>, shape: Vec<Dim>) -> ValueId {
+    pub fn op(
+        &mut self,
+        name: &str,
+        op_type: &str,
+        inputs: &[ValueId],
+        attrs: Vec<(String, Attr)>,
+        shape: Vec<Dim>,
+    ) -> ValueId {
         let ins: Vec<Option<ValueId>> = inputs.iter().copied().map(Some).collect();
         self.node(name, op_type, "", &ins, attrs, vec![(DType::F32, shape)])[0]
     }
@@ -186,7 +252,11 @@ impl Builder {
     /// A 1-D int64 tensor holding `dims`: a constant when all are known, otherwise computed
     /// from the `Shape` of the graph input that defines each symbol.
     pub fn shape_tensor(&mut self, name: &str, dims: &[Dim]) -> BuildResult<ValueId> {
-        if let Some(known) = dims.iter().map(|d| d.known().map(|n| n as i64)).collect::<Option<Vec<_>>>() {
+        if let Some(known) = dims
+            .iter()
+            .map(|d| d.known().map(|n| n as i64))
+            .collect::<Option<Vec<_>>>()
+        {
             return Ok(self.const_i64(&format!("{name}.shape"), known));
         }
         let mut parts = Vec::new();
@@ -194,35 +264,72 @@ impl Builder {
             let part = match *d {
                 Dim::Known(n) => self.const_i64(&format!("{name}.dim{i}"), vec![n as i64]),
                 Dim::Scaled { sym, num, den } => {
-                    let &(src, axis) = self
-                        .sym_source
-                        .get(&sym)
-                        .ok_or_else(|| BuildError::new(name, format!("symbol {} has no graph input defining it", sym.name())))?;
+                    let &(src, axis) = self.sym_source.get(&sym).ok_or_else(|| {
+                        BuildError::new(
+                            name,
+                            format!("symbol {} has no graph input defining it", sym.name()),
+                        )
+                    })?;
                     let shp = match self.shape_of.get(&src) {
                         Some(&s) => s,
                         None => {
                             let rank = self.shape(src).len();
-                            let s = self.node(&format!("{}.shape", self.g.values[src.0].name.clone()), "Shape", "", &[Some(src)], vec![], vec![(DType::I64, vec![Dim::Known(rank)])])[0];
+                            let s = self.node(
+                                &format!("{}.shape", self.g.values[src.0].name.clone()),
+                                "Shape",
+                                "",
+                                &[Some(src)],
+                                vec![],
+                                vec![(DType::I64, vec![Dim::Known(rank)])],
+                            )[0];
                             self.shape_of.insert(src, s);
                             s
                         }
                     };
                     let idx = self.const_i64(&format!("{name}.dim{i}.axis"), vec![axis as i64]);
-                    let mut v = self.node(&format!("{name}.dim{i}"), "Gather", "", &[Some(shp), Some(idx)], vec![("axis".into(), Attr::Int(0))], vec![(DType::I64, vec![Dim::Known(1)])])[0];
+                    let mut v = self.node(
+                        &format!("{name}.dim{i}"),
+                        "Gather",
+                        "",
+                        &[Some(shp), Some(idx)],
+                        vec![("axis".into(), Attr::Int(0))],
+                        vec![(DType::I64, vec![Dim::Known(1)])],
+                    )[0];
                     if num != 1 {
                         let k = self.const_i64(&format!("{name}.dim{i}.num"), vec![num as i64]);
-                        v = self.node(&format!("{name}.dim{i}.mul"), "Mul", "", &[Some(v), Some(k)], vec![], vec![(DType::I64, vec![Dim::Known(1)])])[0];
+                        v = self.node(
+                            &format!("{name}.dim{i}.mul"),
+                            "Mul",
+                            "",
+                            &[Some(v), Some(k)],
+                            vec![],
+                            vec![(DType::I64, vec![Dim::Known(1)])],
+                        )[0];
                     }
                     if den != 1 {
                         let k = self.const_i64(&format!("{name}.dim{i}.den"), vec![den as i64]);
-                        v = self.node(&format!("{name}.dim{i}.div"), "Div", "", &[Some(v), Some(k)], vec![], vec![(DType::I64, vec![Dim::Known(1)])])[0];
+                        v = self.node(
+                            &format!("{name}.dim{i}.div"),
+                            "Div",
+                            "",
+                            &[Some(v), Some(k)],
+                            vec![],
+                            vec![(DType::I64, vec![Dim::Known(1)])],
+                        )[0];
                     }
                     v
                 }
             };
             parts.push(Some(part));
         }
-        Ok(self.node(&format!("{name}.shape"), "Concat", "", &parts, vec![("axis".into(), Attr::Int(0))], vec![(DType::I64, vec![Dim::Known(dims.len())])])[0])
+        Ok(self.node(
+            &format!("{name}.shape"),
+            "Concat",
+            "",
+            &parts,
+            vec![("axis".into(), Attr::Int(0))],
+            vec![(DType::I64, vec![Dim::Known(dims.len())])],
+        )[0])
     }
 }
 
