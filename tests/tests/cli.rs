@@ -390,3 +390,70 @@ fn the_readme_main_command_works() {
     );
     assert!(root.join("out/disparity.png").exists());
 }
+
+/// `dafc run` in generic mode on a shared single-op model, and `dafc check` across the runtimes.
+#[test]
+fn generic_run_and_check_on_an_op_fixture() {
+    let case = dafc_conformance::reference_dir().join("ops/sga_n1c2d5_13x21");
+    let model = case.join("model.onnx");
+    let inputs: Vec<String> = ["X", "G_down", "G_up", "G_right", "G_left"]
+        .iter()
+        .map(|n| {
+            format!(
+                "--input={n}={}",
+                case.join(format!("input_{n}.npy")).display()
+            )
+        })
+        .collect();
+    let dir = tmp("run_out");
+    let mut args: Vec<String> = vec!["run".into(), model.display().to_string()];
+    args.extend(inputs.iter().cloned());
+    args.extend(["--output-dir".into(), dir.display().to_string()]);
+    let o = dafc().args(&args).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, got) = dafc_formats::npy::read_f32(dir.join("Y.npy")).unwrap();
+    let (_, want) = dafc_formats::npy::read_f32(case.join("output.npy")).unwrap();
+    assert_eq!(got, want, "SGA through `dafc run` is bit-exact");
+
+    // check: tract and onnxruntime+dafc agree with each other and with --expect; the fixture
+    // model has no function bodies, which check reports as a failed third runtime.
+    let mut args: Vec<String> = vec!["check".into(), model.display().to_string()];
+    args.extend(inputs.iter().cloned());
+    args.extend([
+        "--expect".into(),
+        case.join("output.npy").display().to_string(),
+    ]);
+    let o = dafc().args(&args).output().unwrap();
+    let out = stdout(&o);
+    assert!(
+        out.contains("tract+dafc vs onnxruntime+dafc") && out.contains("max abs 0.000e0"),
+        "{out}"
+    );
+    assert!(out.contains("no function bodies"), "{out}");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "a runtime that cannot run is a failed check"
+    );
+
+    // a model exported with bodies passes on all three
+    let exported = tmp("check_dispnetc_dfn.onnx");
+    let o = run(&[
+        "export",
+        "dispnetc-dfn",
+        "--height",
+        "64",
+        "--width",
+        "128",
+        "-o",
+        exported.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["check", exported.to_str().unwrap()]);
+    assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
+    assert!(
+        stdout(&o).contains("onnxruntime (function bodies)") && stdout(&o).contains("check passed"),
+        "{}",
+        stdout(&o)
+    );
+}
