@@ -303,3 +303,40 @@ pub fn build(v: Variant, s: &Settings) -> BuildResult<Graph> {
     }
     Ok(b.finish())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every variant builds at a fixed size that keeps its size rule and with symbolic sizes, and
+    /// returns a full-resolution `[N,H,W]` disparity (backbone files add their own facts).
+    #[test]
+    fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
+        for v in Variant::all() {
+            let side = v.min_size() + v.size_multiple();
+            for s in [
+                Settings::default().with_size(v.min_size(), side),
+                Settings::default().dynamic(),
+            ] {
+                let g = build(v, &s).unwrap_or_else(|e| panic!("{v}: {e}"));
+                assert_eq!(
+                    g.value(g.outputs[0]).shape,
+                    vec![s.batch, s.height, s.width],
+                    "{v}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn settings_outside_the_size_rule_are_refused_with_the_rule() {
+        let v = Variant::parse("ganet").unwrap();
+        let e = build(v, &Settings::default().with_size(100, 192))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("input height 100") && e.contains("multiple of 48"),
+            "{e}"
+        );
+    }
+}

@@ -242,32 +242,3 @@ fn decoder_level(
     let cat = b.concat(&format!("ic{level}.in"), &[up, shortcut, up_disp], 1)?;
     conv3x3(b, &format!("ic{level}"), cat, cout + skip + 1, cout)
 }
-
-#[cfg(test)]
-mod tests {
-    use crate::zoo::{build, Backbone, Filter, Settings, Variant};
-
-    #[test]
-    fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
-        for filter in [
-            Filter::None,
-            Filter::Sabf,
-            Filter::Dfn,
-            Filter::Pac,
-            Filter::Sga,
-        ] {
-            let v = Variant {
-                backbone: Backbone::DispNetC,
-                filter,
-            };
-            for s in [
-                Settings::default().with_size(128, 256),
-                Settings::default().dynamic(),
-            ] {
-                let g = build(v, &s).unwrap_or_else(|e| panic!("{v}: {e}"));
-                let out = g.value(g.outputs[0]);
-                assert_eq!(out.shape, vec![s.batch, s.height, s.width], "{v}");
-            }
-        }
-    }
-}

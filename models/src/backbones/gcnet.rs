@@ -206,32 +206,3 @@ fn cost_aggregation_kendall(b: &mut Builder, cv: ValueId) -> BuildResult<ValueId
         &ConvSpec::new(3, F, 1, 3, 2, 1).output_padding(1).bias(true),
     )
 }
-
-#[cfg(test)]
-mod tests {
-    use crate::zoo::{build, Backbone, Filter, Settings, Variant};
-
-    #[test]
-    fn every_variant_builds_fixed_and_dynamic_with_a_full_size_output() {
-        for filter in [
-            Filter::None,
-            Filter::Sabf,
-            Filter::Dfn,
-            Filter::Pac,
-            Filter::Sga,
-        ] {
-            let v = Variant {
-                backbone: Backbone::GCNet,
-                filter,
-            };
-            for s in [
-                Settings::default().with_size(128, 256),
-                Settings::default().dynamic(),
-            ] {
-                let g = build(v, &s).unwrap_or_else(|e| panic!("{v}: {e}"));
-                let out = g.value(g.outputs[0]);
-                assert_eq!(out.shape, vec![s.batch, s.height, s.width], "{v}");
-            }
-        }
-    }
-}
