@@ -11,13 +11,31 @@ use anyhow::{anyhow, Context, Result};
 use dafc_ops::{Dim, DimLike};
 use std::collections::HashMap;
 use std::sync::Arc;
+use tract_linalg::multithread::{multithread_tract_scope, Executor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::GenericFactoid;
 
 type Plan = Arc<TypedRunnableModel>;
 
+/// A pool of `threads` for tract's matrix products; single-threaded if one thread is asked for
+/// or the pool cannot be built (never a panic).
+fn executor(threads: Threads) -> Executor {
+    if threads.0 <= 1 {
+        return Executor::SingleThread;
+    }
+    rayon::ThreadPoolBuilder::new()
+        .thread_name(|i| format!("dafc-tract-{i}"))
+        .num_threads(threads.0)
+        .build()
+        .map_or(Executor::SingleThread, |p| {
+            Executor::MultiThread(Arc::new(p))
+        })
+}
+
 pub struct TractBackend {
     label: String,
+    /// tract's own thread pool for its matrix products (convolutions), sized like our kernels'.
+    executor: Executor,
     model: InferenceModel,
     threads: Threads,
     /// The plan of a model with concrete input shapes.
@@ -92,6 +110,7 @@ impl TractBackend {
             None
         };
         Ok(TractBackend {
+            executor: executor(threads),
             label: label.to_string(),
             model,
             threads,
@@ -136,8 +155,7 @@ impl TractBackend {
                 .with_context(|| format!("model {}: input {name}", self.label))?;
             values.push(a.into_tensor().into_tvalue());
         }
-        let outs = plan
-            .run(values)
+        let outs = multithread_tract_scope(self.executor.clone(), || plan.run(values))
             .map_err(|e| anyhow!("model {}: {e:#}", self.label))?;
         outs.iter()
             .zip(&self.outputs)
