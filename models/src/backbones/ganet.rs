@@ -126,8 +126,7 @@ fn guidance(
 /// `F.interpolate(x, [H//3, W//3], bilinear, align_corners=False)`: the guidance input of the
 /// SABF and DFN filters at the cost resolution (every GANet variant uses ac=False, Q13).
 fn third_image(b: &mut Builder, left: ValueId) -> BuildResult<ValueId> {
-    let (h, w) = (b.shape(left)[2], b.shape(left)[3]);
-    b.resize_linear("x_scale", left, &[h.div(3), w.div(3)], false)
+    crate::builder::blocks::downscale(b, "x_scale", left, 3, false)
 }
 
 /// Build the eval graph; returns the disparity [N,H,W].

@@ -203,8 +203,7 @@ const CHILDREN: [&str; 14] = [
 /// `F.interpolate(left, [H//4, W//4], bilinear, align_corners=True)`: the guidance input of the
 /// SABF and DFN filters at the cost resolution (no anti-aliasing, Q13).
 fn quarter_image(b: &mut Builder, left: ValueId) -> BuildResult<ValueId> {
-    let (h, w) = (b.shape(left)[2], b.shape(left)[3]);
-    b.resize_linear("left_scale", left, &[h.div(4), w.div(4)], true)
+    crate::builder::blocks::downscale(b, "left_scale", left, 4, true)
 }
 
 /// Build the eval graph; returns the disparity [N,H,W].
