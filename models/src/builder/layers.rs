@@ -145,14 +145,7 @@ impl Builder {
                     })?,
             );
         }
-        let mut wshape = vec![spec.cout, spec.cin];
-        wshape.extend(&spec.kernel);
-        let w = self.param(&join(name, "weight"), &wshape, ParamRole::Weight);
-        let mut ins = vec![x, w];
-        if spec.bias {
-            ins.push(self.param(&join(name, "bias"), &[spec.cout], ParamRole::Bias));
-        }
-        Ok(self.op(name, "Conv", &ins, spec.onnx_attrs(false), out))
+        Ok(self.conv_node(name, x, spec, false, out))
     }
 
     /// `nn.ConvTranspose{2,3}d` named `name` (weight `[cin, cout, k...]`).
@@ -188,14 +181,32 @@ impl Builder {
                     })?,
             );
         }
-        let mut wshape = vec![spec.cin, spec.cout];
+        Ok(self.conv_node(name, x, spec, true, out))
+    }
+
+    /// Declare the weight (`[cout, cin, k...]`, transposed `[cin, cout, k...]`) and the optional
+    /// bias of a convolution, and append its node with output shape `out`.
+    fn conv_node(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        spec: &ConvSpec,
+        transposed: bool,
+        out: Vec<Dim>,
+    ) -> ValueId {
+        let mut wshape = if transposed {
+            vec![spec.cin, spec.cout]
+        } else {
+            vec![spec.cout, spec.cin]
+        };
         wshape.extend(&spec.kernel);
         let w = self.param(&join(name, "weight"), &wshape, ParamRole::Weight);
         let mut ins = vec![x, w];
         if spec.bias {
             ins.push(self.param(&join(name, "bias"), &[spec.cout], ParamRole::Bias));
         }
-        Ok(self.op(name, "ConvTranspose", &ins, spec.onnx_attrs(true), out))
+        let op = if transposed { "ConvTranspose" } else { "Conv" };
+        self.op(name, op, &ins, spec.onnx_attrs(transposed), out)
     }
 
     /// Eval `nn.BatchNorm{2,3}d` named `name`, declaring its five state_dict entries.

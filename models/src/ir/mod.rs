@@ -136,12 +136,6 @@ impl Graph {
         self.params.iter().find(|p| p.name == name)
     }
 
-    /// Number of scalar parameters, BN buffers included (the way `param_counts.json` counts
-    /// `parameters()` excludes buffers: see [`Graph::learnable_count`]).
-    pub fn state_dict_len(&self) -> usize {
-        self.params.len()
-    }
-
     /// Scalars in learnable parameters (weights, biases, BN affine), as `sum(p.numel() for p in model.parameters())`.
     pub fn learnable_count(&self) -> usize {
         self.params
