@@ -8,6 +8,35 @@ use anyhow::{anyhow, Result};
 use dafc_ops::Dim;
 use ort::session::Session;
 use ort::value::{Outlet, Tensor, ValueType};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
+
+/// onnxruntime enters a custom domain into ONNX's process-wide domain/version map with an
+/// unsynchronised check-then-insert when a session is created. Two sessions created at the
+/// same moment, both new to `ai.dafstereo`, can both insert, and the second fails with
+/// "Trying to add a domain to DomainToVersion map, but the domain is already exist" (seen in
+/// CI, where tests create sessions in parallel). So session creation with our domain is
+/// serialised until one has succeeded; after that the domain is in the map and nothing
+/// inserts it again, so later sessions are created concurrently. Sessions without our domain
+/// read that map while loading, so they wait too until then (reading a map while another
+/// thread inserts is no safer).
+fn first_registration_serialised<T>(
+    registers: bool,
+    build: impl FnOnce() -> ort::Result<T>,
+) -> ort::Result<T> {
+    static REGISTERED: AtomicBool = AtomicBool::new(false);
+    static FIRST: Mutex<()> = Mutex::new(());
+    if REGISTERED.load(Ordering::Acquire) {
+        return build();
+    }
+    // A poisoned lock only means an earlier creation panicked; the map is still consistent.
+    let _first = FIRST.lock().unwrap_or_else(|p| p.into_inner());
+    let result = build();
+    if registers && result.is_ok() {
+        REGISTERED.store(true, Ordering::Release);
+    }
+    result
+}
 
 pub struct OrtBackend {
     label: String,
@@ -64,8 +93,8 @@ impl OrtBackend {
             }
             b.commit_from_memory(bytes)
         };
-        let session =
-            build().map_err(|e| anyhow!("model {label}: onnxruntime cannot load it: {e}"))?;
+        let session = first_registration_serialised(with_dafc_ops, build)
+            .map_err(|e| anyhow!("model {label}: onnxruntime cannot load it: {e}"))?;
         let inputs = io(session.inputs());
         let outputs = io(session.outputs());
         Ok(OrtBackend {
