@@ -127,7 +127,7 @@ pub struct CheckArgs {
     /// NAME=FILE.npy for each graph input (default: the stereo fixture-like random inputs).
     #[arg(long = "input", value_name = "NAME=FILE.npy")]
     pub inputs: Vec<String>,
-    /// Expected first output (.npy).
+    /// Expected first output (.npy, or .pfm for a disparity map).
     #[arg(long)]
     pub expect: Option<PathBuf>,
     /// Max abs difference allowed between runtimes and against --expect.

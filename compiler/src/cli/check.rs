@@ -2,7 +2,7 @@
 //! with the function bodies alone; pairwise and against `--expect`.
 
 use super::args::{CheckArgs, RuntimeArg};
-use super::run::{read_inputs, session_options};
+use super::run::{check_size_rule, read_inputs, session_options};
 use anyhow::{bail, Context, Result};
 use dafc_ops::Dim;
 use dafc_runtime::{NamedTensor, Session};
@@ -62,12 +62,16 @@ fn default_inputs(s: &Session) -> Result<Vec<NamedTensor>> {
 }
 
 pub fn run(a: CheckArgs) -> Result<i32> {
+    let model = crate::onnx::read::read(&a.model)?;
     let tract = Session::load(&a.model, session_options(RuntimeArg::Tract, a.threads))?;
     let inputs = if a.inputs.is_empty() {
         default_inputs(&tract)?
     } else {
-        read_inputs(&a.inputs)?
+        read_inputs(&a.inputs, &model)?
     };
+    check_size_rule(&model, &a.model.display().to_string(), &inputs)?;
+    // Read before running anything: a bad file fails at once.
+    let expect = a.expect.as_deref().map(read_expected).transpose()?;
     let mut outcomes = vec![Outcome {
         label: "tract+dafc",
         result: first(tract, inputs.clone()),
@@ -79,15 +83,8 @@ pub fn run(a: CheckArgs) -> Result<i32> {
     });
     outcomes.push(Outcome {
         label: "onnxruntime (function bodies)",
-        result: run_bodies_only(&a.model, inputs.clone()),
+        result: run_bodies_only(&a.model, &model, inputs.clone()),
     });
-    let expect = a
-        .expect
-        .as_ref()
-        .map(|p| {
-            dafc_formats::npy::read_f32(p).with_context(|| format!("--expect {}", p.display()))
-        })
-        .transpose()?;
 
     let mut failed = false;
     for o in &outcomes {
@@ -104,7 +101,7 @@ pub fn run(a: CheckArgs) -> Result<i32> {
         for j in i + 1..ok.len() {
             report(ok[i].0, ok[j].0, ok[i].1, ok[j].1, a.tolerance, &mut failed);
         }
-        if let Some((_, e)) = &expect {
+        if let Some(e) = &expect {
             report(ok[i].0, "expected", ok[i].1, e, a.tolerance, &mut failed);
         }
     }
@@ -117,6 +114,16 @@ pub fn run(a: CheckArgs) -> Result<i32> {
         }
     );
     Ok(if failed { 1 } else { 0 })
+}
+
+/// The expected output: a `.npy` array, or a `.pfm` image (a disparity map, rows top first).
+fn read_expected(p: &std::path::Path) -> Result<Vec<f32>> {
+    let what = || format!("--expect {}", p.display());
+    if p.extension().is_some_and(|e| e.eq_ignore_ascii_case("pfm")) {
+        Ok(dafc_formats::pfm::read(p).with_context(what)?.data)
+    } else {
+        Ok(dafc_formats::npy::read_f32(p).with_context(what)?.1)
+    }
 }
 
 fn report(a: &str, b: &str, x: &[f32], y: &[f32], tol: f32, failed: &mut bool) {
@@ -149,8 +156,11 @@ fn first(mut s: Session, inputs: Vec<NamedTensor>) -> Result<Vec<f32>> {
 }
 
 /// onnxruntime without dafc's kernels: only possible if the model carries function bodies.
-fn run_bodies_only(model: &std::path::Path, inputs: Vec<NamedTensor>) -> Result<Vec<f32>> {
-    let m = crate::onnx::read::read(model)?;
+fn run_bodies_only(
+    model: &std::path::Path,
+    m: &onnx_protobuf::ModelProto,
+    inputs: Vec<NamedTensor>,
+) -> Result<Vec<f32>> {
     let uses_custom = m.graph.node.iter().any(|n| n.domain == dafc_ops::DOMAIN);
     if uses_custom && m.functions.is_empty() {
         bail!("the model has no function bodies (exported with --no-functions)");

@@ -21,6 +21,7 @@ pub fn read_rgb(path: &Path) -> Result<Rgb> {
             path.display()
         );
     }
+    check_claimed_size(&bytes, path)?;
     let mut dec = png::Decoder::new_with_limits(
         BufReader::new(Cursor::new(&bytes)),
         png::Limits { bytes: 1 << 30 },
@@ -56,6 +57,36 @@ pub fn read_rgb(path: &Path) -> Result<Rgb> {
         width: w,
         planes,
     })
+}
+
+/// Deflate expands at most about 1032:1, so a file of `n` bytes holds at most ~1032·n bytes of
+/// (filtered) pixel rows. A header claiming more is a corrupt or hostile file: refused before
+/// anything is allocated for it. Headers the decoder would refuse anyway are left to it.
+fn check_claimed_size(bytes: &[u8], path: &Path) -> Result<()> {
+    if bytes.len() < 33 || &bytes[12..16] != b"IHDR" {
+        return Ok(());
+    }
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    let (w, h) = (u64::from(be(16)), u64::from(be(20)));
+    let samples: u64 = match bytes[25] {
+        0 | 3 => 1,
+        4 => 2,
+        2 => 3,
+        6 => 4,
+        _ => return Ok(()),
+    };
+    let bits = u64::from(bytes[24]);
+    // one filter byte per row; at most 2^31 · 4 · 16 bits per row, times 2^31 rows: u128
+    let raw = u128::from(h) * u128::from(1 + (w * samples * bits).div_ceil(8));
+    let most = 1032 * bytes.len() as u128 + 1024;
+    if raw > most {
+        bail!(
+            "{}: the PNG header claims {w}x{h} pixels ({raw} bytes of pixel rows), more than a {}-byte file can hold: truncated or corrupt",
+            path.display(),
+            bytes.len()
+        );
+    }
+    Ok(())
 }
 
 /// A perceptual colour map (a polynomial fit of "turbo"): blue (near) … red (far) reversed so

@@ -4,8 +4,11 @@ use super::args::{RunArgs, RuntimeArg};
 use super::{image, stereo};
 use crate::onnx::read;
 use anyhow::{anyhow, bail, Context, Result};
+use dafc_formats::npy::{NpyArray, NpyDtype};
+use dafc_ops::shape::fmt_shape;
 use dafc_ops::Dim;
 use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
+use onnx_protobuf::ModelProto;
 use std::path::Path;
 use std::time::Instant;
 
@@ -16,22 +19,100 @@ pub fn session_options(runtime: RuntimeArg, threads: Option<usize>) -> SessionOp
             RuntimeArg::Ort => Backend::Ort,
         },
         threads: threads.map_or_else(Threads::default, |t| Threads(t.max(1))),
+        profile: false,
     }
 }
 
-/// Parse `NAME=FILE.npy` arguments and read the arrays.
-pub fn read_inputs(specs: &[String]) -> Result<Vec<NamedTensor>> {
+/// Parse `NAME=FILE.npy` arguments and read the arrays (then [`to_inputs`]).
+pub fn read_arrays(specs: &[String]) -> Result<Vec<(String, String, NpyArray)>> {
     specs
         .iter()
         .map(|s| {
             let (name, file) = s
                 .split_once('=')
                 .ok_or_else(|| anyhow!("--input {s:?}: expected NAME=FILE.npy"))?;
-            let (shape, data) =
-                dafc_formats::npy::read_f32(file).with_context(|| format!("--input {name}"))?;
-            Ok((name.to_string(), shape, data))
+            let a = dafc_formats::npy::read(file).with_context(|| format!("--input {name}"))?;
+            Ok((name.to_string(), file.to_string(), a))
         })
         .collect()
+}
+
+/// The arrays as inputs of `model`. Every array must be float32, the one element type dafc
+/// feeds; an input the model declares with another element type is refused too.
+pub fn to_inputs(
+    arrays: Vec<(String, String, NpyArray)>,
+    model: &ModelProto,
+) -> Result<Vec<NamedTensor>> {
+    let declared = read::input_types(model);
+    arrays
+        .into_iter()
+        .map(|(name, file, a)| {
+            if let Some(t) = declared
+                .get(&name)
+                .copied()
+                .flatten()
+                .filter(|&t| t != read::ELEM_FLOAT)
+            {
+                bail!(
+                    "--input {name}: the model's input {name} has element type {}; dafc feeds float32 inputs only",
+                    read::elem_type_name(t)
+                );
+            }
+            if a.dtype != NpyDtype::F32 {
+                bail!(
+                    "--input {name}: {file} holds {} values, the model's input {name} takes float32 (convert it, e.g. numpy's .astype(np.float32))",
+                    npy_type_name(a.dtype)
+                );
+            }
+            let data = a.to_f32(&file)?;
+            Ok((name, a.shape, data))
+        })
+        .collect()
+}
+
+/// [`read_arrays`], then [`to_inputs`].
+pub fn read_inputs(specs: &[String], model: &ModelProto) -> Result<Vec<NamedTensor>> {
+    to_inputs(read_arrays(specs)?, model)
+}
+
+fn npy_type_name(t: NpyDtype) -> &'static str {
+    match t {
+        NpyDtype::F16 => "float16 (<f2)",
+        NpyDtype::F32 => "float32 (<f4)",
+        NpyDtype::F64 => "float64 (<f8)",
+        NpyDtype::I32 => "int32 (<i4)",
+        NpyDtype::I64 => "int64 (<i8)",
+    }
+}
+
+/// A dynamic dafc model records its size rule (`dafc.size_multiple`, `dafc.min_size`); inputs
+/// of rank 4 whose H and W the model leaves symbolic must keep it, or the backbone fails
+/// somewhere inside with a message about an inner node. Refused here naming the input, the
+/// declared and the given shape.
+pub fn check_size_rule(model: &ModelProto, label: &str, inputs: &[NamedTensor]) -> Result<()> {
+    let (m, min) = size_rule(model);
+    if m <= 1 && min <= 1 {
+        return Ok(());
+    }
+    let variant = read::metadata(model, "dafc.variant").unwrap_or("this model");
+    for (name, shape, _) in inputs {
+        let Some(dims) = read::input_dims(model, name) else {
+            continue;
+        };
+        if dims.len() != 4 || shape.len() != 4 {
+            continue;
+        }
+        let free = |k: usize| dims[k].parse::<usize>().is_err();
+        let bad = |k: usize| free(k) && (shape[k] % m != 0 || shape[k] < min);
+        if bad(2) || bad(3) {
+            bail!(
+                "model {label}: input {name} has shape {}, expected [{}] with H and W multiples of {m}, at least {min} (the size rule of {variant})",
+                fmt_shape(shape),
+                dims.join(",")
+            );
+        }
+    }
+    Ok(())
 }
 
 pub fn run(a: RunArgs) -> Result<i32> {
@@ -49,7 +130,11 @@ fn run_generic(a: &RunArgs, opts: SessionOptions) -> Result<i32> {
         .clone()
         .ok_or_else(|| anyhow!("generic mode needs --output-dir DIR"))?;
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let inputs = read_inputs(&a.inputs)?;
+    let label = a.model.display().to_string();
+    let arrays = read_arrays(&a.inputs)?;
+    let model = read::read(&a.model)?;
+    let inputs = to_inputs(arrays, &model)?;
+    check_size_rule(&model, &label, &inputs)?;
     let t0 = Instant::now();
     let mut s = Session::load(&a.model, opts)?;
     let t_load = t0.elapsed();
@@ -83,22 +168,17 @@ fn sanitize(name: &str) -> String {
 }
 
 /// The size rule a dafc model records (`dafc.size_multiple`, `dafc.min_size`), if any.
-fn size_rule(model: &Path) -> Result<(usize, usize)> {
-    let m = read::read(model)?;
-    let get = |k: &str| {
-        m.metadata_props
-            .iter()
-            .find(|p| p.key == k)
-            .and_then(|p| p.value.parse::<usize>().ok())
-    };
-    Ok((
-        get("dafc.size_multiple").unwrap_or(1),
+fn size_rule(m: &ModelProto) -> (usize, usize) {
+    let get = |k: &str| read::metadata(m, k).and_then(|v| v.parse::<usize>().ok());
+    (
+        get("dafc.size_multiple").unwrap_or(1).max(1),
         get("dafc.min_size").unwrap_or(1),
-    ))
+    )
 }
 
 fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> Result<i32> {
     let t0 = Instant::now();
+    let model = read::read(&a.model)?;
     let l = image::read_rgb(left)?;
     let r = image::read_rgb(right)?;
     if (l.height, l.width) != (r.height, r.width) {
@@ -131,7 +211,7 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
             (*h, *w)
         }
         _ => {
-            let (m, min) = size_rule(&a.model)?;
+            let (m, min) = size_rule(&model);
             stereo::padded_size(l.height, l.width, m, min)
         }
     };
@@ -143,9 +223,7 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
             names.len()
         );
     }
-    let t_prep = t0.elapsed();
-    let t1 = Instant::now();
-    let outs = s.run(vec![
+    let inputs = vec![
         (
             names[0].clone(),
             vec![1, 3, h, w],
@@ -156,7 +234,11 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
             vec![1, 3, h, w],
             stereo::prepare(&r, h, w),
         ),
-    ])?;
+    ];
+    check_size_rule(&model, &a.model.display().to_string(), &inputs)?;
+    let t_prep = t0.elapsed();
+    let t1 = Instant::now();
+    let outs = s.run(inputs)?;
     let t_run = t1.elapsed();
     let (_, oshape, disp) = outs
         .into_iter()
