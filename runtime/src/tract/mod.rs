@@ -4,9 +4,12 @@
 //! - [`DafTractOp`]: the typed op (shapes from the op contract, so symbolic H/W survive
 //!   `into_optimized()`; evaluation through [`crate::kernels`]).
 //! - [`set_threads`]: give every dafc node of a typed model a thread budget.
+//! - [`read_model`]: tract's model of a user's bytes; a panic inside tract while loading or
+//!   planning becomes an error naming the model (see `guard.rs`).
 
 mod attrs;
 mod dim;
+mod guard;
 mod op;
 mod register;
 mod rules;
@@ -14,6 +17,7 @@ pub(crate) mod session;
 
 pub use attrs::NodeAttrs;
 pub use dim::TractDim;
+pub use guard::read_model;
 pub use op::DafTractOp;
 pub use register::{onnx_with_dafc_ops, register};
 

@@ -4,7 +4,8 @@
 //! symbolic dims gets a plan per set of concrete input shapes, built at the first run with those
 //! shapes by fixing the input facts from the actual inputs.
 
-use super::{onnx_with_dafc_ops, set_threads};
+use super::guard::{catch_tract, read_model};
+use super::set_threads;
 use crate::kernels::Threads;
 use crate::session::{IoInfo, NamedTensor};
 use anyhow::{anyhow, Context, Result};
@@ -72,12 +73,7 @@ fn optimize(model: InferenceModel, threads: Threads) -> TractResult<Plan> {
 
 impl TractBackend {
     pub fn new(label: &str, bytes: &[u8], threads: Threads) -> Result<Self> {
-        // Output shapes come from the ops' shape inference; the file's declared output shapes
-        // would clash with symbolic inputs.
-        let onnx = onnx_with_dafc_ops().with_ignore_output_shapes(true);
-        let model = onnx
-            .model_for_read(&mut &*bytes)
-            .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
+        let model = read_model(label, bytes)?;
         let io = |outlets: &[OutletId]| -> Result<Vec<IoInfo>> {
             outlets
                 .iter()
@@ -105,7 +101,9 @@ impl TractBackend {
         // ("Undetermined symbol in expression: N" in a Resize whose sizes come from Shape), and
         // concrete plans are also the faster ones.
         let general = if concrete {
-            Some(optimize(model.clone(), threads).map_err(|e| anyhow!("model {label}: {e:#}"))?)
+            Some(catch_tract(label, "optimizing it", || {
+                optimize(model.clone(), threads).map_err(|e| anyhow!("model {label}: {e:#}"))
+            })?)
         } else {
             None
         };
@@ -138,8 +136,11 @@ impl TractBackend {
                 ),
             )?;
         }
-        let plan = optimize(m, self.threads)
-            .map_err(|e| anyhow!("model {}: with input shapes {shapes:?}: {e:#}", self.label))?;
+        let what = format!("optimizing it for input shapes {shapes:?}");
+        let plan = catch_tract(&self.label, &what, || {
+            optimize(m, self.threads)
+                .map_err(|e| anyhow!("model {}: with input shapes {shapes:?}: {e:#}", self.label))
+        })?;
         self.by_shape.insert(shapes, plan.clone());
         Ok(plan)
     }
