@@ -6,21 +6,29 @@
 //! the combine `out = down; out = where(out < up, up, out); … right; … left` with a strict `<`.
 //! The result is bit-identical to `dafc_ops` (the tests compare with `==` on the bits).
 //!
-//! **Memory.** One (n, c) slice ([D,H,W], 1.5 MB at the DAF shapes) at a time per thread, in two
-//! sweeps, without materialising the four direction volumes:
-//! 1. `up` (rows bottom → top) runs in two [D,W] row buffers (the previous row stays hot) and
-//!    each finished row is copied into `out`;
-//! 2. one top → bottom sweep does, per row `y`: the `down` row (same row buffers), the `right`
-//!    and `left` scans of that row (on a transposed [W,D] copy
-//!    of the row, so that each pixel's D-vector is contiguous), then combines down, up (from
-//!    `out`), right, left in that order into `out`.
+//! **AVX2 path: every scan vectorised over 8 independent scan lines.** Each of the four
+//! recurrences runs 8 scan lines at once, with the D disparities of a pixel as D consecutive
+//! vectors; the d±1 taps are carried in registers and the max term `M` is an element-wise max
+//! accumulated in d order while the pixel is produced (the reference's first-index argmax:
+//! `max_ps(candidate, m)` keeps `m` on ties and NaN candidates, a NaN `m` sticks). So there is
+//! no horizontal reduction on any dependency chain, and `M·w4` is one product per pixel.
+//! Per (n, c) slice ([D,H,W]) and thread, in two sweeps, without materialising the four
+//! direction volumes:
+//! 1. `up` (rows bottom → top), vectorised over W: each input row `x[:, y, :]` is packed into
+//!    a blocked buffer [⌈W/8⌉][D][8] (its D rows are H·W apart in `x`, which maps them onto a
+//!    few cache sets; packed, a block's D vectors are contiguous); the recurrence runs from
+//!    the previous blocked row to the current one and each finished row is written to `out`;
+//! 2. top → bottom in bands of 8 rows: the `down` rows (as `up`), each combined with the `up`
+//!    value in `out`; then the band is turned into [W][D][8] (8 rows of a column per vector,
+//!    8×8 register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
+//!    scans run over it, vectorised over the 8 rows; every finished block of 8 columns is
+//!    transposed back and combined into `out` (right, then left).
 //!
-//! **SIMD.** Vertical scans are vectorised over W (8 pixels of a row per vector, the recurrence
-//! runs over whole rows, each input row read front to back once, the max term carried from the
-//! row that produced it); horizontal scans over D (the D-vector of one pixel, with the d±1 taps
-//! as unaligned loads); the right and left scans of a row are interleaved so that two
-//! independent dependency chains overlap. Rows/D-vectors are transposed with 8×8 register
-//! transposes.
+//! Padding lanes (x ≥ W in a row's last block, rows ≥ H in the last band) compute on zeros and
+//! are never stored.
+//!
+//! **Scalar path** (no AVX2, or forced): the same two sweeps with one row at a time, the
+//! horizontal scans on a transposed [W,D] copy of the row.
 //!
 //! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
 
@@ -29,31 +37,32 @@ use super::simd;
 use super::transpose::transpose;
 use super::Threads;
 
-/// Per-thread row buffers (each [D,W] or [W,D]).
-struct Scratch {
+/// Per-thread buffers of the scalar path (each [D,W] or [W,D]).
+struct Scalar {
     prev: Vec<f32>,
     cur: Vec<f32>,
     xt: Vec<f32>,
     ar: Vec<f32>,
     al: Vec<f32>,
-    /// the max terms of the previous / current vertical-scan row, per pixel
-    m_prev: Vec<f32>,
-    m_cur: Vec<f32>,
 }
 
-impl Scratch {
+impl Scalar {
     fn new(d: usize, w: usize) -> Self {
         let z = || vec![0.0f32; d * w];
-        Scratch {
+        Scalar {
             prev: z(),
             cur: z(),
             xt: z(),
             ar: z(),
             al: z(),
-            m_prev: vec![0.0; w],
-            m_cur: vec![0.0; w],
         }
     }
+}
+
+enum Scratch {
+    Scalar(Scalar),
+    #[cfg(target_arch = "x86_64")]
+    Avx2(avx2::Bufs),
 }
 
 /// `shape` = [N,C,D,H,W] of `x` and `out`; `g` = down, up, right, left, each [N,C,5,H,W].
@@ -66,60 +75,45 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
         threads,
         out,
         vol,
-        || Scratch::new(d, w),
+        || {
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                return Scratch::Avx2(avx2::Bufs::new(d, w));
+            }
+            let _ = avx;
+            Scratch::Scalar(Scalar::new(d, w))
+        },
         |s, i, o| {
             let gs = g.map(|gk| &gk[i * plane..(i + 1) * plane]);
-            slice(&x[i * vol..(i + 1) * vol], gs, d, h, w, s, o, avx);
+            let xs = &x[i * vol..(i + 1) * vol];
+            match s {
+                Scratch::Scalar(s) => slice(xs, gs, d, h, w, s, o),
+                // SAFETY: these buffers are only made when AVX2 and FMA are present.
+                #[cfg(target_arch = "x86_64")]
+                Scratch::Avx2(b) => unsafe { avx2::slice(xs, gs, h, b, o) },
+            }
         },
     );
 }
 
-/// One (n, c) slice: `x`, `out` [D,H,W]; `g[k]` [5,H,W].
-#[allow(clippy::too_many_arguments)]
-fn slice(
-    x: &[f32],
-    g: [&[f32]; 4],
-    d: usize,
-    h: usize,
-    w: usize,
-    s: &mut Scratch,
-    out: &mut [f32],
-    avx: bool,
-) {
+/// One (n, c) slice on the scalar path: `x`, `out` [D,H,W]; `g[k]` [5,H,W].
+fn slice(x: &[f32], g: [&[f32]; 4], d: usize, h: usize, w: usize, s: &mut Scalar, out: &mut [f32]) {
     let hw = h * w;
     let wrow = |k: usize, y: usize| -> [&[f32]; 5] {
         std::array::from_fn(|j| &g[k][j * hw + y * w..j * hw + y * w + w])
     };
-    // Sweep 1: up (previous pixel (y+1, x)), into `out`. The recurrence runs in two
-    // contiguous [D,W] row buffers: `out`'s rows of one image row are H·W apart (often a power
-    // of two), so the D rows would all fall into the same few cache sets.
+    // Sweep 1: up (previous pixel (y+1, x)), into `out`, in two [D,W] row buffers.
     for (i, y) in (0..h).rev().enumerate() {
-        let cur = Rows {
-            base: s.cur.as_mut_ptr(),
-            stride: w,
-        };
-        let prev = (i > 0).then_some(Rows {
-            base: s.prev.as_mut_ptr(),
-            stride: w,
-        });
-        let next = (y > 0).then_some(-(w as isize));
-        // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
-        unsafe {
-            vertical(
-                x,
-                y,
-                w,
-                hw,
-                d,
-                prev,
-                wrow(1, y),
-                cur,
-                (&s.m_prev, &mut s.m_cur),
-                next,
-                avx,
-            )
-        };
-        std::mem::swap(&mut s.m_prev, &mut s.m_cur);
+        vertical(
+            x,
+            y,
+            w,
+            hw,
+            d,
+            (i > 0).then_some(&s.prev[..]),
+            wrow(1, y),
+            &mut s.cur,
+        );
         for dd in 0..d {
             out[dd * hw + y * w..dd * hw + y * w + w].copy_from_slice(&s.cur[dd * w..dd * w + w]);
         }
@@ -127,44 +121,19 @@ fn slice(
     }
     // Sweep 2: down, right, left, and the combine, row by row.
     for y in 0..h {
-        let cur = Rows {
-            base: s.cur.as_mut_ptr(),
-            stride: w,
-        };
-        let prev = (y > 0).then_some(Rows {
-            base: s.prev.as_mut_ptr(),
-            stride: w,
-        });
-        let next = (y + 1 < h).then_some(w as isize);
-        // SAFETY: `prev` and `cur` are distinct [D,W] scratch buffers.
-        unsafe {
-            vertical(
-                x,
-                y,
-                w,
-                hw,
-                d,
-                prev,
-                wrow(0, y),
-                cur,
-                (&s.m_prev, &mut s.m_cur),
-                next,
-                avx,
-            )
-        };
-        std::mem::swap(&mut s.m_prev, &mut s.m_cur);
-        transpose(&x[y * w..], hw, d, w, &mut s.xt, d);
-        horizontal(
-            &s.xt,
-            d,
+        vertical(
+            x,
+            y,
             w,
-            wrow(2, y),
-            wrow(3, y),
-            &mut s.ar,
-            &mut s.al,
-            avx,
+            hw,
+            d,
+            (y > 0).then_some(&s.prev[..]),
+            wrow(0, y),
+            &mut s.cur,
         );
-        combine_row(&s.cur, &s.ar, &s.al, d, w, &mut out[y * w..], hw, avx);
+        transpose(&x[y * w..], hw, d, w, &mut s.xt, d);
+        horizontal(&s.xt, d, w, wrow(2, y), wrow(3, y), &mut s.ar, &mut s.al);
+        combine_row(&s.cur, &s.ar, &s.al, d, w, &mut out[y * w..], hw);
         std::mem::swap(&mut s.prev, &mut s.cur);
     }
 }
@@ -206,58 +175,30 @@ fn keep_max(o: f32, a: f32) -> f32 {
     }
 }
 
-/// `D` rows of `W` floats: row `d` starts at `base + d·stride`.
-#[derive(Clone, Copy)]
-struct Rows {
-    base: *mut f32,
-    stride: usize,
-}
-
-impl Rows {
-    #[inline(always)]
-    unsafe fn at(self, d: usize, x: usize) -> *mut f32 {
-        self.base.add(d * self.stride + x)
-    }
-}
-
-/// A vertical-scan row: `cur` from `prev` (None on the first row of the scan) and the input row
-/// `x[:, y, :]`.
-///
-/// # Safety
-/// Every row of `cur` and `prev` is valid for `w` floats, and no `cur` row overlaps a `prev` row.
+/// A vertical-scan row: `cur` [D,W] from `prev` [D,W] (None on the first row of the scan) and
+/// the input row `x[:, y, :]`.
 #[allow(clippy::too_many_arguments)]
-unsafe fn vertical(
+fn vertical(
     x: &[f32],
     y: usize,
     w: usize,
     hw: usize,
     d: usize,
-    prev: Option<Rows>,
+    prev: Option<&[f32]>,
     wr: [&[f32]; 5],
-    cur: Rows,
-    m: (&[f32], &mut [f32]),
-    next: Option<isize>,
-    avx: bool,
+    cur: &mut [f32],
 ) {
-    assert!(x.len() >= (d - 1) * hw + y * w + w);
     let xrow = &x[y * w..];
-    let mut x0 = 0;
-    #[cfg(target_arch = "x86_64")]
-    if avx {
-        // AVX2 present; the input rows are inside `x` (asserted), the others by the contract.
-        x0 = vertical_avx2(xrow, hw, w, d, prev, wr, cur, m.0, m.1, next);
-    }
-    let _ = (avx, &m, next);
-    for xi in x0..w {
+    for xi in 0..w {
         let wv: [f32; 5] = std::array::from_fn(|j| wr[j][xi]);
         match prev {
             None => {
                 for dd in 0..d {
-                    *cur.at(dd, xi) = first_elem(xrow[dd * hw + xi], wv);
+                    cur[dd * w + xi] = first_elem(xrow[dd * hw + xi], wv);
                 }
             }
             Some(p) => {
-                let pv = |dd: usize| *p.at(dd, xi);
+                let pv = |dd: usize| p[dd * w + xi];
                 let mut m = pv(0);
                 for dd in 1..d {
                     m = keep_max(m, pv(dd));
@@ -266,98 +207,15 @@ unsafe fn vertical(
                     let c = xrow[dd * hw + xi];
                     let t2 = if dd > 0 { pv(dd - 1) } else { c };
                     let t3 = if dd + 1 < d { pv(dd + 1) } else { c };
-                    *cur.at(dd, xi) = elem(c, pv(dd), t2, t3, m, wv);
+                    cur[dd * w + xi] = elem(c, pv(dd), t2, t3, m, wv);
                 }
             }
         }
     }
-}
-
-/// The 8-pixel chunks of [`vertical`]; returns where the scalar tail starts.
-///
-/// The loop runs over disparities outside and pixels inside, so each input row (W contiguous
-/// floats) is read front to back once: the D rows of one image row are H·W apart in `x`,
-/// which maps them onto a few cache sets, and visiting them pixel-chunk by pixel-chunk would
-/// re-miss every line. `m_in` holds `max_d prev[d]` per pixel (from the previous row), `m_out`
-/// receives `max_d cur[d]`, accumulated as `cur` is produced.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn vertical_avx2(
-    xrow: &[f32],
-    hw: usize,
-    w: usize,
-    d: usize,
-    prev: Option<Rows>,
-    wr: [&[f32]; 5],
-    cur: Rows,
-    m_in: &[f32],
-    m_out: &mut [f32],
-    next: Option<isize>,
-) -> usize {
-    use std::arch::x86_64::*;
-    let w8 = w / 8 * 8;
-    assert!(m_in.len() >= w8 && m_out.len() >= w8);
-    let (xp, mi, mo) = (xrow.as_ptr(), m_in.as_ptr(), m_out.as_mut_ptr());
-    let wp: [*const f32; 5] = std::array::from_fn(|j| wr[j].as_ptr());
-    // max_ps(candidate, m) returns m when the candidate is NaN and keeps a NaN m: the reference's
-    // argmax rule (M is NaN iff A[0] is NaN, other NaNs are ignored), whatever the order.
-    for dd in 0..d {
-        let crow = xp.add(dd * hw);
-        // Prefetch this plane's row of the *next* image row of the scan: the rows of one image
-        // row are a plane (H·W floats) apart, too far apart for the hardware prefetchers, and
-        // an image row of work is ample lead time.
-        if let Some(off) = next {
-            for l in (0..w).step_by(16) {
-                _mm_prefetch::<_MM_HINT_T0>(crow.wrapping_offset(off).wrapping_add(l) as *const i8);
-            }
-        }
-        for x0 in (0..w8).step_by(8) {
-            let wv = |j: usize| _mm256_loadu_ps(wp[j].add(x0));
-            let c = _mm256_loadu_ps(crow.add(x0));
-            let t = match prev {
-                None => {
-                    let mut t = _mm256_mul_ps(c, wv(0));
-                    for j in 1..5 {
-                        t = _mm256_add_ps(t, _mm256_mul_ps(c, wv(j)));
-                    }
-                    t
-                }
-                Some(p) => {
-                    let t1 = _mm256_loadu_ps(p.at(dd, x0));
-                    let t2 = if dd > 0 {
-                        _mm256_loadu_ps(p.at(dd - 1, x0))
-                    } else {
-                        c
-                    };
-                    let t3 = if dd + 1 < d {
-                        _mm256_loadu_ps(p.at(dd + 1, x0))
-                    } else {
-                        c
-                    };
-                    let mut t = _mm256_mul_ps(c, wv(0));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t1, wv(1)));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t2, wv(2)));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(t3, wv(3)));
-                    t = _mm256_add_ps(t, _mm256_mul_ps(_mm256_loadu_ps(mi.add(x0)), wv(4)));
-                    t
-                }
-            };
-            _mm256_storeu_ps(cur.at(dd, x0), t);
-            let m = if dd == 0 {
-                t
-            } else {
-                _mm256_max_ps(t, _mm256_loadu_ps(mo.add(x0)))
-            };
-            _mm256_storeu_ps(mo.add(x0), m);
-        }
-    }
-    w8
 }
 
 /// The right (x = 0 → W−1) and left (x = W−1 → 0) scans of one row, on `xt` [W,D] (pixel-major),
-/// into `ar`, `al` [W,D]. The two scans are interleaved: independent chains overlap.
-#[allow(clippy::too_many_arguments)]
+/// into `ar`, `al` [W,D].
 fn horizontal(
     xt: &[f32],
     d: usize,
@@ -366,7 +224,6 @@ fn horizontal(
     wl: [&[f32]; 5],
     ar: &mut [f32],
     al: &mut [f32],
-    avx: bool,
 ) {
     let px = |xi: usize| xi * d..xi * d + d;
     let wv = |g: &[&[f32]; 5], xi: usize| -> [f32; 5] { std::array::from_fn(|j| g[j][xi]) };
@@ -380,16 +237,9 @@ fn horizontal(
             &xt[px(xr)],
             wv(&wr, xr),
             &mut rest[..d],
-            avx,
         );
         let (head, tail) = al.split_at_mut((xl + 1) * d);
-        step(
-            &tail[..d],
-            &xt[px(xl)],
-            wv(&wl, xl),
-            &mut head[xl * d..],
-            avx,
-        );
+        step(&tail[..d], &xt[px(xl)], wv(&wl, xl), &mut head[xl * d..]);
     }
 }
 
@@ -401,15 +251,8 @@ fn first(c: &[f32], wv: [f32; 5], out: &mut [f32]) {
 }
 
 /// One pixel of a horizontal scan: `out` (D) from the previous pixel's `prev` (D) and input `c`.
-fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32], avx: bool) {
+fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
     let d = c.len();
-    #[cfg(target_arch = "x86_64")]
-    if avx && d >= 8 {
-        // SAFETY: AVX2 present; prev, c and out have D ≥ 8 elements (checked in the callee).
-        unsafe { step_avx2(&prev[..d], c, wv, &mut out[..d]) };
-        return;
-    }
-    let _ = avx;
     let mut m = prev[0];
     for &v in &prev[1..d] {
         m = keep_max(m, v);
@@ -421,67 +264,9 @@ fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32], avx: bool) {
     }
 }
 
-/// [`step`] vectorised over D: interior disparities 1..D−1 in chunks of 8 with the d±1 taps as
-/// unaligned loads; the two ends (input-cost fallbacks) and the tail in scalar.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn step_avx2(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
-    use std::arch::x86_64::*;
-    let d = c.len();
-    assert!(d >= 8 && prev.len() == d && out.len() == d);
-    let (pp, cp, op) = (prev.as_ptr(), c.as_ptr(), out.as_mut_ptr());
-    // max over prev with the reference's NaN rule: start every lane at prev[0] so that a NaN
-    // prev[0] poisons all lanes and any other NaN candidate is ignored by max_ps(cand, m).
-    let d8 = d / 8 * 8;
-    let mut mv = _mm256_set1_ps(prev[0]);
-    for i in (0..d8).step_by(8) {
-        mv = _mm256_max_ps(_mm256_loadu_ps(pp.add(i)), mv);
-    }
-    let m4 = _mm_max_ps(_mm256_extractf128_ps::<1>(mv), _mm256_castps256_ps128(mv));
-    let m2 = _mm_max_ps(_mm_movehl_ps(m4, m4), m4);
-    let m1 = _mm_max_ss(_mm_shuffle_ps::<1>(m2, m2), m2);
-    let mut m = _mm_cvtss_f32(m1);
-    for &v in &prev[d8..] {
-        m = keep_max(m, v);
-    }
-    let w: [__m256; 5] = std::array::from_fn(|j| _mm256_set1_ps(wv[j]));
-    // M·w4 is the same product for every disparity: one scalar multiply (same bits).
-    let mw4 = _mm256_set1_ps(m * wv[4]);
-    // All disparities in chunks of 8; the last chunk is placed to end at D and may overlap the
-    // previous one (recomputing an element stores the same bits). The d−1 tap of d = 0 and the
-    // d+1 tap of d = D−1 are the input cost: the shifted vectors are built with a lane permute
-    // and the end lane blended with `c`, so no element is left to scalar code.
-    let shr = _mm256_setr_epi32(0, 0, 1, 2, 3, 4, 5, 6); // lane i ← lane i−1
-    let shl = _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 7); // lane i ← lane i+1
-    let chunks = d.div_ceil(8);
-    for k in 0..chunks {
-        let dd = if k + 1 < chunks { 8 * k } else { d - 8 };
-        let cv = _mm256_loadu_ps(cp.add(dd));
-        let t1 = _mm256_loadu_ps(pp.add(dd));
-        let t2 = if dd == 0 {
-            _mm256_blend_ps::<0x01>(_mm256_permutevar8x32_ps(t1, shr), cv)
-        } else {
-            _mm256_loadu_ps(pp.add(dd - 1))
-        };
-        let t3 = if dd + 8 == d {
-            _mm256_blend_ps::<0x80>(_mm256_permutevar8x32_ps(t1, shl), cv)
-        } else {
-            _mm256_loadu_ps(pp.add(dd + 1))
-        };
-        let mut t = _mm256_mul_ps(cv, w[0]);
-        t = _mm256_add_ps(t, _mm256_mul_ps(t1, w[1]));
-        t = _mm256_add_ps(t, _mm256_mul_ps(t2, w[2]));
-        t = _mm256_add_ps(t, _mm256_mul_ps(t3, w[3]));
-        t = _mm256_add_ps(t, mw4);
-        _mm256_storeu_ps(op.add(dd), t);
-    }
-}
-
 /// Row y of the output: `o = down; o = where(o < up, up, o)` (up is already in `out`), then
-/// right, then left, for every disparity. `down` is [D,W]; `ar`, `al` are [W,D] (pixel-major):
-/// they are transposed 8×8 block by block on the way, never written back.
+/// right, then left, for every disparity. `down` is [D,W]; `ar`, `al` are [W,D] (pixel-major).
 /// `out[dd·hw + x]` is pixel x of row y in plane dd.
-#[allow(clippy::too_many_arguments)]
 fn combine_row(
     down: &[f32],
     ar: &[f32],
@@ -490,26 +275,9 @@ fn combine_row(
     w: usize,
     out: &mut [f32],
     hw: usize,
-    avx: bool,
 ) {
-    assert!(
-        down.len() >= d * w
-            && ar.len() >= d * w
-            && al.len() >= d * w
-            && out.len() >= (d - 1) * hw + w
-    );
-    let (mut d8, mut w8) = (0, 0);
-    #[cfg(target_arch = "x86_64")]
-    if avx {
-        // SAFETY: AVX2 present; the blocks stay below (d/8·8, w/8·8), inside the asserted sizes.
-        unsafe { combine_avx2(down, ar, al, d, w, out, hw) };
-        (d8, w8) = (d / 8 * 8, w / 8 * 8);
-    }
-    let _ = avx;
     for dd in 0..d {
-        // Scalar for everything outside the [0, d8) × [0, w8) block grid.
-        let xs = if dd < d8 { w8 } else { 0 };
-        for x in xs..w {
+        for x in 0..w {
             let o = &mut out[dd * hw + x];
             *o = keep_max(
                 keep_max(keep_max(down[dd * w + x], *o), ar[x * d + dd]),
@@ -519,50 +287,438 @@ fn combine_row(
     }
 }
 
+/// The AVX2 path (see the module docs): every scan vectorised over 8 independent scan lines.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn combine_avx2(
-    down: &[f32],
-    ar: &[f32],
-    al: &[f32],
-    d: usize,
-    w: usize,
-    out: &mut [f32],
-    hw: usize,
-) {
-    use super::transpose::t8x8;
+mod avx2 {
+    use super::super::transpose::{t8x8_half, t8x8_load};
     use std::arch::x86_64::*;
-    // where(o < a, a, o): the ordered `<` is false for NaN, so a NaN `o` sticks.
-    #[inline(always)]
-    unsafe fn keep(o: __m256, a: __m256) -> __m256 {
-        _mm256_blendv_ps(o, a, _mm256_cmp_ps::<_CMP_LT_OQ>(o, a))
+
+    /// Per-thread buffers. "Blocked" rows are [⌈W/8⌉][D][8] (8 pixels of a row per vector,
+    /// the D vectors of a block contiguous); band buffers are [W][D][8] (8 rows of a column per
+    /// vector). Padding lanes (x ≥ W or y ≥ H) hold finite values that are never stored.
+    pub(super) struct Bufs {
+        d: usize,
+        w: usize,
+        wb: usize,
+        /// packed input row, previous and current vertical-scan rows (blocked)
+        xb: Vec<f32>,
+        prev: Vec<f32>,
+        cur: Vec<f32>,
+        /// max over D of `prev`, per pixel ([⌈W/8⌉][8])
+        mrow: Vec<f32>,
+        /// the 5 weight rows of a vertical scan, zero-padded to ⌈W/8⌉·8
+        wrow: Vec<f32>,
+        /// band input, left scan (band layout) and the right scan's last 16 columns
+        xh: Vec<f32>,
+        lh: Vec<f32>,
+        ring: Vec<f32>,
+        /// the band's right / left weights, [W][5][8]
+        wr: Vec<f32>,
+        wl: Vec<f32>,
+        /// a row of zeros standing in for the rows below the image in a partial band
+        zero: Vec<f32>,
     }
-    let (dp, rp, lp, op) = (down.as_ptr(), ar.as_ptr(), al.as_ptr(), out.as_mut_ptr());
-    // Planes outside, pixels inside: the D rows are H·W apart (same cache sets), so each output
-    // line is finished before the next plane's lines push it out. The same rows of the next
-    // image row (read by the next call) are prefetched block by block; prefetches never fault.
-    for d0 in (0..d / 8 * 8).step_by(8) {
-        for j in 0..8 {
-            for x in (0..w).step_by(16) {
-                _mm_prefetch::<_MM_HINT_T0>(op.wrapping_add((d0 + j) * hw + w + x) as *const i8);
+
+    impl Bufs {
+        pub(super) fn new(d: usize, w: usize) -> Self {
+            let wb = w.div_ceil(8);
+            let z = |n: usize| vec![0.0f32; n];
+            Bufs {
+                d,
+                w,
+                wb,
+                xb: z(wb * d * 8),
+                prev: z(wb * d * 8),
+                cur: z(wb * d * 8),
+                mrow: z(wb * 8),
+                wrow: z(5 * wb * 8),
+                xh: z(w * d * 8),
+                lh: z(w * d * 8),
+                ring: z(16 * d * 8),
+                wr: z(w * 5 * 8),
+                wl: z(w * 5 * 8),
+                zero: z(w.max(8)),
             }
         }
-        for x0 in (0..w / 8 * 8).step_by(8) {
-            // rows = 8 pixels, each 8 disparities; transposed: 8 disparities, each 8 pixels
-            let r = t8x8(std::array::from_fn(|i| {
-                _mm256_loadu_ps(rp.add((x0 + i) * d + d0))
-            }));
-            let l = t8x8(std::array::from_fn(|i| {
-                _mm256_loadu_ps(lp.add((x0 + i) * d + d0))
-            }));
-            for j in 0..8 {
-                let dd = d0 + j;
-                let mut o = _mm256_loadu_ps(dp.add(dd * w + x0));
-                o = keep(o, _mm256_loadu_ps(op.add(dd * hw + x0)));
-                o = keep(o, r[j]);
-                o = keep(o, l[j]);
-                _mm256_storeu_ps(op.add(dd * hw + x0), o);
+    }
+
+    /// How many planes ahead [`prefetch_row`] fetches.
+    const PREFETCH_PLANES: usize = 4;
+
+    /// Prefetch the row [`PREFETCH_PLANES`] planes after plane `dd` of the image row at `row`
+    /// (plane 0; planes `hw` apart), continuing into the next row of the sweep (`next`
+    /// floats away) past the last plane. The D rows of one image row are H·W apart, which is
+    /// too far for the hardware prefetchers and, with H·W a power of two, maps them onto the
+    /// same cache sets: a whole image row fetched ahead would evict itself, a few planes
+    /// ahead stay. Prefetches never fault, so the addresses are computed with wrapping ops.
+    #[inline(always)]
+    unsafe fn prefetch_row(
+        row: *const f32,
+        dd: usize,
+        d: usize,
+        hw: usize,
+        w: usize,
+        next: Option<isize>,
+    ) {
+        let ahead = dd + PREFETCH_PLANES;
+        let p = if ahead < d {
+            row.wrapping_add(ahead * hw)
+        } else if let Some(off) = next {
+            row.wrapping_offset(off).wrapping_add((ahead - d) * hw)
+        } else {
+            return;
+        };
+        for l in (0..w).step_by(16) {
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(l) as *const i8);
+        }
+    }
+
+    /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
+    /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule).
+    #[inline(always)]
+    unsafe fn first_col(c: *const f32, cur: *mut f32, d: usize, w: &[__m256; 5]) -> __m256 {
+        let mut m = _mm256_setzero_ps();
+        for dd in 0..d {
+            let cv = _mm256_loadu_ps(c.add(8 * dd));
+            let mut t = _mm256_mul_ps(cv, w[0]);
+            for wj in &w[1..] {
+                t = _mm256_add_ps(t, _mm256_mul_ps(cv, *wj));
             }
+            _mm256_storeu_ps(cur.add(8 * dd), t);
+            // max_ps(candidate, m) keeps m on a NaN candidate and on ties, and a NaN m sticks:
+            // the reference's first-index argmax.
+            m = if dd == 0 { t } else { _mm256_max_ps(t, m) };
+        }
+        m
+    }
+
+    /// `C·w0 + t1·w1 + t2·w2 + t3·w3 + M·w4` in that order (`mw4` = M·w4, one product per pixel).
+    #[inline(always)]
+    unsafe fn elem(
+        c: __m256,
+        t1: __m256,
+        t2: __m256,
+        t3: __m256,
+        w: &[__m256; 5],
+        mw4: __m256,
+    ) -> __m256 {
+        let mut t = _mm256_mul_ps(c, w[0]);
+        t = _mm256_add_ps(t, _mm256_mul_ps(t1, w[1]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(t2, w[2]));
+        t = _mm256_add_ps(t, _mm256_mul_ps(t3, w[3]));
+        _mm256_add_ps(t, mw4)
+    }
+
+    #[inline(always)]
+    unsafe fn ld(p: *const f32, i: usize) -> __m256 {
+        _mm256_loadu_ps(p.add(8 * i))
+    }
+
+    /// A further pixel of 8 scan lines from the previous pixel's D vectors `prev` and their max
+    /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers.
+    #[inline(always)]
+    unsafe fn next_col(
+        c: *const f32,
+        prev: *const f32,
+        cur: *mut f32,
+        d: usize,
+        w: &[__m256; 5],
+        m_in: __m256,
+    ) -> __m256 {
+        let mw4 = _mm256_mul_ps(m_in, w[4]);
+        let c0 = ld(c, 0);
+        let mut p0 = ld(prev, 0);
+        if d == 1 {
+            let t = elem(c0, p0, c0, c0, w, mw4);
+            _mm256_storeu_ps(cur, t);
+            return t;
+        }
+        let mut p1 = ld(prev, 1);
+        let t = elem(c0, p0, c0, p1, w, mw4);
+        _mm256_storeu_ps(cur, t);
+        let mut m = t;
+        let mut pm = p0;
+        p0 = p1;
+        for dd in 1..d - 1 {
+            let cv = ld(c, dd);
+            p1 = ld(prev, dd + 1);
+            let t = elem(cv, p0, pm, p1, w, mw4);
+            _mm256_storeu_ps(cur.add(8 * dd), t);
+            m = _mm256_max_ps(t, m);
+            pm = p0;
+            p0 = p1;
+        }
+        let cv = ld(c, d - 1);
+        let t = elem(cv, p0, pm, cv, w, mw4);
+        _mm256_storeu_ps(cur.add(8 * (d - 1)), t);
+        _mm256_max_ps(t, m)
+    }
+
+    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `b.xb` and the direction's weight
+    /// rows (`g` [5,H,W]) into `b.wrow`, then `b.cur` from `b.prev` (`first`: no previous row).
+    /// `next`: offset of the next row of the scan, prefetched plane by plane.
+    ///
+    /// # Safety
+    /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn vrow(
+        b: &mut Bufs,
+        x: &[f32],
+        g: &[f32],
+        y: usize,
+        hw: usize,
+        first: bool,
+        next: Option<isize>,
+    ) {
+        let (d, w, wb) = (b.d, b.w, b.wb);
+        assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
+        let w8 = w / 8 * 8;
+        let xb = b.xb.as_mut_ptr();
+        for dd in 0..d {
+            let src = x.as_ptr().add(dd * hw + y * w);
+            prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
+            for k in 0..w / 8 {
+                _mm256_storeu_ps(xb.add((k * d + dd) * 8), _mm256_loadu_ps(src.add(8 * k)));
+            }
+            for l in 0..w - w8 {
+                *xb.add(((wb - 1) * d + dd) * 8 + l) = *src.add(w8 + l);
+            }
+        }
+        for j in 0..5 {
+            b.wrow[j * wb * 8..j * wb * 8 + w]
+                .copy_from_slice(&g[j * hw + y * w..j * hw + y * w + w]);
+        }
+        let (wp, mp) = (b.wrow.as_ptr(), b.mrow.as_mut_ptr());
+        let (pp, cp) = (b.prev.as_ptr(), b.cur.as_mut_ptr());
+        for k in 0..wb {
+            let wv: [__m256; 5] =
+                std::array::from_fn(|j| _mm256_loadu_ps(wp.add(j * wb * 8 + 8 * k)));
+            let o = (k * d) * 8;
+            let m = if first {
+                first_col(xb.add(o), cp.add(o), d, &wv)
+            } else {
+                next_col(
+                    xb.add(o),
+                    pp.add(o),
+                    cp.add(o),
+                    d,
+                    &wv,
+                    _mm256_loadu_ps(mp.add(8 * k)),
+                )
+            };
+            _mm256_storeu_ps(mp.add(8 * k), m);
+        }
+    }
+
+    /// Row `y` of `out` (`[D,H,W]`) from the blocked `b.cur`: a copy (`combine` false) or
+    /// `out = where(cur < out, out, cur)` (the down row combined with the up value in `out`).
+    /// `next`: offset of the next row of the sweep, prefetched plane by plane.
+    ///
+    /// # Safety
+    /// AVX2 present.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn unpack(
+        b: &Bufs,
+        out: &mut [f32],
+        y: usize,
+        hw: usize,
+        combine: bool,
+        next: Option<isize>,
+    ) {
+        let (d, w, wb) = (b.d, b.w, b.wb);
+        assert!(out.len() >= d * hw && y * w + w <= hw);
+        let w8 = w / 8 * 8;
+        let cp = b.cur.as_ptr();
+        for dd in 0..d {
+            let dst = out.as_mut_ptr().add(dd * hw + y * w);
+            prefetch_row(out.as_ptr().add(y * w), dd, d, hw, w, next);
+            for k in 0..w / 8 {
+                let c = _mm256_loadu_ps(cp.add((k * d + dd) * 8));
+                let v = if combine {
+                    // where(o < a, a, o) with o = down, a = up is max_ps(a, o)
+                    _mm256_max_ps(_mm256_loadu_ps(dst.add(8 * k)), c)
+                } else {
+                    c
+                };
+                _mm256_storeu_ps(dst.add(8 * k), v);
+            }
+            for l in 0..w - w8 {
+                let c = *cp.add(((wb - 1) * d + dd) * 8 + l);
+                let o = dst.add(w8 + l);
+                *o = if combine { super::keep_max(c, *o) } else { c };
+            }
+        }
+    }
+
+    /// Band layout of `planes` planes of `src` ([P,H,W]) for rows y0 .. y0 + nr (nr ≤ 8):
+    /// `dst[(x·planes + p)·8 + i] = src[p, y0 + i, x]`, lanes i ≥ nr zero.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn to_band(
+        src: &[f32],
+        planes: usize,
+        hw: usize,
+        w: usize,
+        y0: usize,
+        nr: usize,
+        zero: &[f32],
+        dst: &mut [f32],
+    ) {
+        assert!(src.len() >= planes * hw && (y0 + nr) * w <= hw && nr <= 8 && zero.len() >= w);
+        assert!(dst.len() >= w * planes * 8);
+        let w8 = w / 8 * 8;
+        let dp = dst.as_mut_ptr();
+        for p in 0..planes {
+            let rows: [*const f32; 8] = std::array::from_fn(|i| {
+                if i < nr {
+                    src.as_ptr().add(p * hw + (y0 + i) * w)
+                } else {
+                    zero.as_ptr()
+                }
+            });
+            for x0 in (0..w8).step_by(8) {
+                let v = t8x8_load(rows.map(|r| r.add(x0)));
+                for (j, vj) in v.iter().enumerate() {
+                    _mm256_storeu_ps(dp.add(((x0 + j) * planes + p) * 8), *vj);
+                }
+            }
+            for xx in w8..w {
+                for (i, r) in rows.iter().enumerate() {
+                    *dp.add((xx * planes + p) * 8 + i) = if i < nr { *r.add(xx) } else { 0.0 };
+                }
+            }
+        }
+    }
+
+    /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block: `o = where(o < r, r, o);
+    /// o = where(o < l, l, o)` at `rows(i)`.
+    #[inline(always)]
+    unsafe fn combine4(
+        r: [__m256; 4],
+        l: [__m256; 4],
+        rows: impl Fn(usize) -> *mut f32,
+        i0: usize,
+        nr: usize,
+    ) {
+        for k in 0..4 {
+            if i0 + k < nr {
+                let p = rows(i0 + k);
+                let o = _mm256_max_ps(r[k], _mm256_loadu_ps(p));
+                _mm256_storeu_ps(p, _mm256_max_ps(l[k], o));
+            }
+        }
+    }
+
+    /// The right and left scans of rows y0 .. y0 + nr (nr ≤ 8), vectorised over the rows, and
+    /// their combine into `out` (which holds where(down < up, up, down) for those rows):
+    /// `o = where(o < right, right, o); o = where(o < left, left, o)`.
+    ///
+    /// # Safety
+    /// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn hband(
+        b: &mut Bufs,
+        x: &[f32],
+        gr: &[f32],
+        gl: &[f32],
+        out: &mut [f32],
+        y0: usize,
+        nr: usize,
+        hw: usize,
+    ) {
+        let (d, w) = (b.d, b.w);
+        assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
+        to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
+        to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
+        to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
+        let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
+        let col = |x: usize| x * d * 8;
+        let slot = |x: usize| (x & 15) * d * 8;
+        let wts = |g: &[f32], x: usize| -> [__m256; 5] {
+            std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add((x * 5 + j) * 8)))
+        };
+        // Left: x = W−1 → 0, kept whole for the combine.
+        let mut m = first_col(
+            xh.add(col(w - 1)),
+            lh.add(col(w - 1)),
+            d,
+            &wts(&b.wl, w - 1),
+        );
+        for xx in (0..w - 1).rev() {
+            m = next_col(
+                xh.add(col(xx)),
+                lh.add(col(xx + 1)),
+                lh.add(col(xx)),
+                d,
+                &wts(&b.wl, xx),
+                m,
+            );
+        }
+        // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 columns is
+        // combined into `out` (transposed back to rows on the way).
+        let op = out.as_mut_ptr();
+        let mut m = first_col(xh, ring, d, &wts(&b.wr, 0));
+        for xx in 0..w {
+            if xx > 0 {
+                m = next_col(
+                    xh.add(col(xx)),
+                    ring.add(slot(xx - 1)),
+                    ring.add(slot(xx)),
+                    d,
+                    &wts(&b.wr, xx),
+                    m,
+                );
+            }
+            if xx % 8 == 7 {
+                let x0 = xx - 7;
+                for dd in 0..d {
+                    let rp = std::array::from_fn(|j| ring.add(slot(x0 + j) + dd * 8) as *const f32);
+                    let lp = std::array::from_fn(|j| lh.add(col(x0 + j) + dd * 8) as *const f32);
+                    let rows = |i: usize| op.add(dd * hw + (y0 + i) * w + x0);
+                    combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), rows, 0, nr);
+                    combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), rows, 4, nr);
+                }
+            }
+        }
+        for xx in w / 8 * 8..w {
+            for dd in 0..d {
+                for i in 0..nr {
+                    let o = op.add(dd * hw + (y0 + i) * w + xx);
+                    let rv = *ring.add(slot(xx) + dd * 8 + i);
+                    let lv = *lh.add(col(xx) + dd * 8 + i);
+                    *o = super::keep_max(super::keep_max(*o, rv), lv);
+                }
+            }
+        }
+    }
+
+    /// One (n, c) slice (`x`, `out` [D,H,W], `g[k]` [5,H,W]), see the module docs.
+    ///
+    /// # Safety
+    /// AVX2 present.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out: &mut [f32]) {
+        let (d, w) = (b.d, b.w);
+        let hw = h * w;
+        assert!(x.len() == d * hw && out.len() == d * hw);
+        // Sweep 1: up (bottom → top) into `out`.
+        for (i, y) in (0..h).rev().enumerate() {
+            vrow(b, x, g[1], y, hw, i == 0, (y > 0).then_some(-(w as isize)));
+            unpack(b, out, y, hw, false, (y > 0).then_some(-(w as isize)));
+            std::mem::swap(&mut b.prev, &mut b.cur);
+        }
+        // Sweep 2: bands of 8 rows top → bottom: the down rows (combined with up), then the
+        // band's right and left scans (combined in turn).
+        for y0 in (0..h).step_by(8) {
+            let nr = 8.min(h - y0);
+            for y in y0..y0 + nr {
+                vrow(b, x, g[0], y, hw, y == 0, (y + 1 < h).then_some(w as isize));
+                unpack(b, out, y, hw, true, (y + 1 < h).then_some(w as isize));
+                std::mem::swap(&mut b.prev, &mut b.cur);
+            }
+            hband(b, x, g[2], g[3], out, y0, nr, hw);
         }
     }
 }

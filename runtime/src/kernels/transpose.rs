@@ -104,3 +104,51 @@ pub(crate) unsafe fn t8x8(v: [std::arch::x86_64::__m256; 8]) -> [std::arch::x86_
         _mm256_permute2f128_ps::<0x31>(u3, u7),
     ]
 }
+
+/// Half of an 8×8 transpose straight from memory: `out[k]` lane `i` = `r[i][4·H + k]`
+/// (8 floats at each `r[i]`), i.e. rows 4H .. 4H + 4 of the transposed block.
+///
+/// Built for Zen 1, where a 256-bit lane-crossing permute (`vperm2f128`) costs 8 µops: the
+/// 128-bit halves are paired by the loads (`vinsertf128` from memory), then two in-lane 4×4
+/// stages (unpack, shuffle) finish the job. Two halves are a full transpose, and a caller can
+/// consume the first half before building the second (4 live registers instead of 8).
+///
+/// # Safety
+/// Each `r[i]` is valid for reading 8 floats; only call from code compiled with AVX enabled
+/// (it is always inlined into its caller).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) unsafe fn t8x8_half<const H: usize>(
+    r: [*const f32; 8],
+) -> [std::arch::x86_64::__m256; 4] {
+    use std::arch::x86_64::*;
+    #[inline(always)]
+    unsafe fn pair(lo: *const f32, hi: *const f32) -> __m256 {
+        _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(_mm_loadu_ps(lo)), _mm_loadu_ps(hi))
+    }
+    // v[k] = [r[k][4H..4H+4] | r[k+4][4H..4H+4]]
+    let v: [__m256; 4] = std::array::from_fn(|k| pair(r[k].add(4 * H), r[k + 4].add(4 * H)));
+    let t0 = _mm256_unpacklo_ps(v[0], v[1]);
+    let t1 = _mm256_unpackhi_ps(v[0], v[1]);
+    let t2 = _mm256_unpacklo_ps(v[2], v[3]);
+    let t3 = _mm256_unpackhi_ps(v[2], v[3]);
+    [
+        _mm256_shuffle_ps::<0x44>(t0, t2),
+        _mm256_shuffle_ps::<0xEE>(t0, t2),
+        _mm256_shuffle_ps::<0x44>(t1, t3),
+        _mm256_shuffle_ps::<0xEE>(t1, t3),
+    ]
+}
+
+/// An 8×8 transpose straight from memory: `out[j]` lane `i` = `r[i][j]` (the two halves of
+/// [`t8x8_half`]).
+///
+/// # Safety
+/// As [`t8x8_half`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) unsafe fn t8x8_load(r: [*const f32; 8]) -> [std::arch::x86_64::__m256; 8] {
+    let a = t8x8_half::<0>(r);
+    let b = t8x8_half::<1>(r);
+    [a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]]
+}
