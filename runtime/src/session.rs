@@ -11,6 +11,7 @@
 //! ```
 
 use crate::kernels::Threads;
+use crate::profile::Profile;
 use crate::tract::session::TractBackend;
 use anyhow::{anyhow, bail, Context, Result};
 use dafc_ops::shape::fmt_shape;
@@ -48,6 +49,9 @@ pub struct SessionOptions {
     pub backend: Backend,
     /// Threads for our kernels (and onnxruntime's intra-op pool).
     pub threads: Threads,
+    /// Prepare [`Session::run_profiled`] (onnxruntime must turn its profiler on at load; tract
+    /// needs nothing).
+    pub profile: bool,
 }
 
 enum Inner {
@@ -83,6 +87,7 @@ impl Session {
                     bytes,
                     options.threads,
                     options.backend == Backend::Ort,
+                    options.profile,
                 )?)
             }
             #[cfg(not(feature = "ort"))]
@@ -126,6 +131,20 @@ impl Session {
             Inner::Tract(b) => b.run(ordered),
             #[cfg(feature = "ort")]
             Inner::Ort(b) => b.run(ordered),
+        }
+    }
+
+    /// [`Session::run`], and where the time went by op type. On onnxruntime the session must be
+    /// loaded with [`SessionOptions::profile`], and is profiled once.
+    pub fn run_profiled(
+        &mut self,
+        inputs: Vec<NamedTensor>,
+    ) -> Result<(Vec<NamedTensor>, Profile)> {
+        let ordered = self.check_inputs(inputs)?;
+        match &mut self.inner {
+            Inner::Tract(b) => b.run_profiled(ordered),
+            #[cfg(feature = "ort")]
+            Inner::Ort(b) => b.run_profiled(ordered),
         }
     }
 

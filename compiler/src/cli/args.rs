@@ -27,7 +27,8 @@ pub enum Command {
     /// Run a model on tract, on onnxruntime with dafc's kernels and on onnxruntime with function
     /// bodies only, and compare them (and an expected output).
     Check(CheckArgs),
-    /// Time a model: warm-up, median and p90, peak memory.
+    /// Time a model: warm-up, median and p90, peak memory, and with --profile the time by op
+    /// type.
     Bench(BenchArgs),
 }
 
@@ -147,4 +148,11 @@ pub struct BenchArgs {
     /// Timed iterations (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub iters: usize,
+    /// After the timed runs, one more run timed by op type (tract: every node of its plan;
+    /// onnxruntime: its profiler).
+    #[arg(long)]
+    pub profile: bool,
+    /// Also write the figures as JSON to this file (for scripts/bench_zoo.py).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
 }

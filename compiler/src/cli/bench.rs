@@ -1,10 +1,11 @@
-//! `dafc bench`: whole-model timing on one runtime.
+//! `dafc bench`: whole-model timing on one runtime, optionally by op type.
 
 use super::args::BenchArgs;
 use super::run::session_options;
-use anyhow::{bail, Result};
-use dafc_ops::Dim;
-use dafc_runtime::Session;
+use anyhow::{bail, Context, Result};
+use dafc_ops::{Dim, DimLike};
+use dafc_runtime::{NamedTensor, Profile, Session};
+use serde_json::json;
 use std::time::Instant;
 
 /// Peak resident set size of this process, from /proc (Linux), in MiB.
@@ -15,28 +16,14 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-pub fn run(a: BenchArgs) -> Result<i32> {
-    if a.iters == 0 {
-        bail!("--iters must be at least 1");
-    }
-    let t0 = Instant::now();
-    let mut s = Session::load(&a.model, session_options(a.runtime, a.threads))?;
-    let load = t0.elapsed().as_secs_f64();
+/// Deterministic inputs of the model's declared (fixed) shapes.
+fn inputs_of(s: &Session) -> Result<Vec<NamedTensor>> {
     let mut inputs = Vec::new();
     for i in s.inputs() {
         let Some(shape) = &i.shape else {
             bail!("input {} has no shape", i.name)
         };
-        let dims: Option<Vec<usize>> = shape
-            .iter()
-            .map(|d| {
-                if let Dim::Known(n) = d {
-                    Some(*n)
-                } else {
-                    None
-                }
-            })
-            .collect();
+        let dims: Option<Vec<usize>> = shape.iter().map(Dim::as_known).collect();
         let Some(dims) = dims else {
             bail!(
                 "input {} has a symbolic shape {:?}: bench a fixed-size export",
@@ -45,14 +32,47 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             )
         };
         let n: usize = dims.iter().product();
-        inputs.push((
-            i.name.clone(),
-            dims,
-            (0..n)
-                .map(|k| ((k % 97) as f32 / 48.5) - 1.0)
-                .collect::<Vec<f32>>(),
-        ));
+        let data = (0..n).map(|k| ((k % 97) as f32 / 48.5) - 1.0).collect();
+        inputs.push((i.name.clone(), dims, data));
     }
+    Ok(inputs)
+}
+
+/// The `q`-quantile of sorted `times` (nearest rank).
+fn quantile(times: &[f64], q: f64) -> f64 {
+    let k = ((times.len() as f64 * q).ceil() as usize).saturating_sub(1);
+    times[k.min(times.len() - 1)]
+}
+
+fn print_profile(p: &Profile, run_seconds: f64) {
+    println!(
+        "  by op type (one run, {:.3} s inside nodes):",
+        p.total_seconds()
+    );
+    for o in &p.ops {
+        if o.seconds < 0.001 * run_seconds.max(1e-9) {
+            continue;
+        }
+        println!(
+            "    {:<28} {:>4} node(s) {:>9.4} s  {:>5.1}%",
+            o.op_type,
+            o.nodes,
+            o.seconds,
+            100.0 * o.seconds / p.total_seconds().max(1e-12)
+        );
+    }
+}
+
+pub fn run(a: BenchArgs) -> Result<i32> {
+    if a.iters == 0 {
+        bail!("--iters must be at least 1");
+    }
+    let mut opts = session_options(a.runtime, a.threads);
+    opts.profile = a.profile;
+    let t0 = Instant::now();
+    let mut s = Session::load(&a.model, opts)?;
+    let load = t0.elapsed().as_secs_f64();
+    let inputs = inputs_of(&s)?;
     let tw = Instant::now();
     s.run(inputs.clone())?;
     let warm = tw.elapsed().as_secs_f64();
@@ -63,23 +83,49 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         times.push(t.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
-    let p90 = times[((times.len() as f64 * 0.9).ceil() as usize)
-        .saturating_sub(1)
-        .min(times.len() - 1)];
+    let (median, p90) = (quantile(&times, 0.5), quantile(&times, 0.9));
+    let rss = peak_rss_mib();
     println!(
         "{} on {:?}, {} thread(s)",
         a.model.display(),
         s.backend(),
-        session_options(a.runtime, a.threads).threads.0
+        opts.threads.0
     );
     println!("  load {load:.3} s   warm-up {warm:.3} s");
     println!(
         "  median {median:.3} s   p90 {p90:.3} s   ({} runs)",
         times.len()
     );
-    if let Some(rss) = peak_rss_mib() {
+    if let Some(rss) = rss {
         println!("  peak RSS {rss:.0} MiB");
+    }
+    let profile = if a.profile {
+        let (_, p) = s.run_profiled(inputs)?;
+        print_profile(&p, median);
+        Some(p)
+    } else {
+        None
+    };
+    if let Some(path) = &a.json {
+        let ops: Vec<_> = profile
+            .iter()
+            .flat_map(|p| &p.ops)
+            .map(|o| json!({"op_type": o.op_type, "nodes": o.nodes, "seconds": o.seconds}))
+            .collect();
+        let doc = json!({
+            "model": a.model.display().to_string(),
+            "runtime": format!("{:?}", s.backend()),
+            "threads": opts.threads.0,
+            "load_seconds": load,
+            "warmup_seconds": warm,
+            "median_seconds": median,
+            "p90_seconds": p90,
+            "runs": times.len(),
+            "peak_rss_mib": rss,
+            "profile": ops,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(0)
 }

@@ -3,13 +3,24 @@
 
 use super::{environment, operator_domain};
 use crate::kernels::Threads;
+use crate::profile::{parse_ort_trace, Profile};
 use crate::session::{IoInfo, NamedTensor};
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use dafc_ops::Dim;
 use ort::session::Session;
 use ort::value::{Outlet, Tensor, ValueType};
+use std::path::PathBuf;
+use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
+
+/// A fresh file prefix under the temp dir for one session's profile (onnxruntime appends a
+/// date and `.json`).
+fn profile_prefix() -> PathBuf {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let k = NEXT.fetch_add(1, Ordering::Relaxed);
+    std::env::temp_dir().join(format!("dafc-ort-profile-{}-{k}", std::process::id()))
+}
 
 /// onnxruntime enters a custom domain into ONNX's process-wide domain/version map with an
 /// unsynchronised check-then-insert when a session is created. Two sessions created at the
@@ -41,6 +52,8 @@ fn first_registration_serialised<T>(
 pub struct OrtBackend {
     label: String,
     session: Session,
+    /// onnxruntime's profiler is on (the trace goes to a file under the temp dir).
+    profiling: bool,
     pub inputs: Vec<IoInfo>,
     pub outputs: Vec<IoInfo>,
 }
@@ -84,10 +97,20 @@ fn io(outlets: &[Outlet]) -> Vec<IoInfo> {
 impl OrtBackend {
     /// `with_dafc_ops = false` loads the model on stock onnxruntime: custom nodes then run
     /// their function bodies (used by `dafc check`).
-    pub fn new(label: &str, bytes: &[u8], threads: Threads, with_dafc_ops: bool) -> Result<Self> {
+    /// `profile` turns onnxruntime's profiler on for [`Self::run_profiled`].
+    pub fn new(
+        label: &str,
+        bytes: &[u8],
+        threads: Threads,
+        with_dafc_ops: bool,
+        profile: bool,
+    ) -> Result<Self> {
         let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
         let build = || -> ort::Result<Session> {
             let mut b = Session::builder(&env)?.with_intra_threads(threads.0.max(1))?;
+            if profile {
+                b = b.with_profiling(profile_prefix())?;
+            }
             if with_dafc_ops {
                 b = b.with_operators(operator_domain(threads)?)?;
             }
@@ -100,9 +123,34 @@ impl OrtBackend {
         Ok(OrtBackend {
             label: label.to_string(),
             session,
+            profiling: profile,
             inputs,
             outputs,
         })
+    }
+
+    /// [`Self::run`], then onnxruntime's profile of that run (the session's last). This ends
+    /// the profiler: a session is profiled once.
+    pub fn run_profiled(
+        &mut self,
+        inputs: Vec<NamedTensor>,
+    ) -> Result<(Vec<NamedTensor>, Profile)> {
+        if !self.profiling {
+            bail!(
+                "model {}: the onnxruntime session was not created with profiling on",
+                self.label
+            );
+        }
+        let outs = self.run(inputs)?;
+        self.profiling = false;
+        let file = self
+            .session
+            .end_profiling()
+            .map_err(|e| anyhow!("model {}: ending the onnxruntime profile: {e}", self.label))?;
+        let path = PathBuf::from(file);
+        let profile = parse_ort_trace(&path);
+        let _ = std::fs::remove_file(&path);
+        Ok((outs, profile?))
     }
 
     /// Run with inputs already ordered and checked against [`Self::inputs`].

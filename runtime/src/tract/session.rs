@@ -7,11 +7,13 @@
 use super::guard::{catch_tract, read_model};
 use super::set_threads;
 use crate::kernels::Threads;
+use crate::profile::{Profile, Totals};
 use crate::session::{IoInfo, NamedTensor};
 use anyhow::{anyhow, Context, Result};
 use dafc_ops::{Dim, DimLike};
 use std::collections::HashMap;
 use std::sync::Arc;
+use std::time::Instant;
 use tract_linalg::multithread::{multithread_tract_scope, Executor};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::GenericFactoid;
@@ -147,6 +149,33 @@ impl TractBackend {
 
     /// Run with inputs already ordered and checked against [`Self::inputs`].
     pub fn run(&mut self, inputs: Vec<NamedTensor>) -> Result<Vec<NamedTensor>> {
+        let (plan, values) = self.prepare(inputs)?;
+        let outs = multithread_tract_scope(self.executor.clone(), || plan.run(values))
+            .map_err(|e| anyhow!("model {}: {e:#}", self.label))?;
+        self.named_outputs(&outs)
+    }
+
+    /// [`Self::run`], timing every node of the plan.
+    pub fn run_profiled(
+        &mut self,
+        inputs: Vec<NamedTensor>,
+    ) -> Result<(Vec<NamedTensor>, Profile)> {
+        let (plan, values) = self.prepare(inputs)?;
+        let mut totals = Totals::default();
+        let outs = multithread_tract_scope(self.executor.clone(), || {
+            let mut state = TypedSimpleState::new(&plan)?;
+            state.run_plan_with_eval(values, |ctx, st, node, input| {
+                let t = Instant::now();
+                let r = tract_onnx::tract_core::plan::eval(ctx, st, node, input);
+                totals.add(&node.op().name(), t.elapsed());
+                r
+            })
+        })
+        .map_err(|e| anyhow!("model {}: {e:#}", self.label))?;
+        Ok((self.named_outputs(&outs)?, totals.into_profile()))
+    }
+
+    fn prepare(&mut self, inputs: Vec<NamedTensor>) -> Result<(Plan, TVec<TValue>)> {
         let shapes: Vec<Vec<usize>> = inputs.iter().map(|t| t.1.clone()).collect();
         let plan = self.plan_for(shapes)?;
         let mut values = TVec::new();
@@ -156,8 +185,10 @@ impl TractBackend {
                 .with_context(|| format!("model {}: input {name}", self.label))?;
             values.push(a.into_tensor().into_tvalue());
         }
-        let outs = multithread_tract_scope(self.executor.clone(), || plan.run(values))
-            .map_err(|e| anyhow!("model {}: {e:#}", self.label))?;
+        Ok((plan, values))
+    }
+
+    fn named_outputs(&self, outs: &[TValue]) -> Result<Vec<NamedTensor>> {
         outs.iter()
             .zip(&self.outputs)
             .map(|(t, info)| {
