@@ -86,7 +86,22 @@ pub struct Flavour {
     pub dynamic: bool,
 }
 
-/// Export `v` with the fixture weights (at the fixture size unless dynamic); cached per flavour.
+/// Identifies the build of the test binary (its modification time): an export is cached only
+/// for the build that made it, so a change to the compiler never runs against a stale model.
+fn build_stamp() -> String {
+    std::env::current_exe()
+        .and_then(|p| p.metadata())
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or_else(
+            || format!("p{}", std::process::id()),
+            |d| format!("{:x}", d.as_secs()),
+        )
+}
+
+/// Export `v` with the fixture weights (at the fixture size unless dynamic); cached per flavour
+/// and per build of the test binary.
 pub fn export_fixture_model(v: Variant, weights: &Path, f: Flavour) -> Result<PathBuf> {
     let tag = format!(
         "{}{}{}",
@@ -99,7 +114,7 @@ pub fn export_fixture_model(v: Variant, weights: &Path, f: Flavour) -> Result<Pa
         .and_then(|s| s.to_str())
         .unwrap_or("w")
         .replace('.', "_");
-    let out = work_dir().join(format!("{tag}.{stem}.onnx"));
+    let out = work_dir().join(format!("{tag}.{stem}.{}.onnx", build_stamp()));
     if out.exists() {
         return Ok(out);
     }

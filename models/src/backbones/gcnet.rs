@@ -3,7 +3,7 @@
 //! volume before `cost_aggregation_kendall` (`src/modules/attenStereoNet_{embed,dfn,pac}_gcnet.py`,
 //! ops.md §8).
 
-use crate::builder::blocks::{disparity_regression, downscale, seq_conv_bn};
+use crate::builder::blocks::{downscale, seq_conv_bn};
 use crate::builder::{BuildError, BuildResult, Builder, ConvSpec};
 use crate::filters::sga::daf_sga;
 use crate::filters::{dfn, pac, sabf};
@@ -98,8 +98,7 @@ pub fn build(
     let full = b.resize_linear("cost_upsample", cost, &[Dim::Known(s.max_disp), h, w], true)?;
     let full = b.squeeze("cost_upsample.squeeze", full, 1)?;
     // softmax of +cost, not −cost (Q7, gcnet.py:272)
-    let prob = b.softmax("prob", full, 1);
-    let disp = disparity_regression(b, "disparityregression", prob)?;
+    let disp = b.soft_argmax("prob", "disparityregression", full)?;
     b.reorder_params(mark, "", REGISTRATION_ORDER)?;
     Ok(disp)
 }

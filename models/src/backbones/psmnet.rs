@@ -166,22 +166,6 @@ fn classif(b: &mut Builder, prefix: &str, x: ValueId) -> BuildResult<ValueId> {
     b.conv(&join(prefix, "2"), y, &ConvSpec::new(3, 32, 1, 3, 1, 1))
 }
 
-/// Soft-argmax over the disparity axis 1 of probabilities `p` [N,D,H,W]: Σ_d d·p_d → [N,H,W]
-/// (`disparityregression`, `psmnet_submodule.py:111-120`; GANet's `DisparityRegression` is the
-/// same with D = maxdisp+1).
-pub fn disparity_regression(b: &mut Builder, name: &str, p: ValueId) -> BuildResult<ValueId> {
-    let d = b.shape(p)[1]
-        .known()
-        .ok_or_else(|| BuildError::new(name, "needs a known disparity count"))?;
-    let ramp = b.const_f32(
-        &join(name, "ramp"),
-        &[1, d, 1, 1],
-        (0..d).map(|i| i as f32).collect(),
-    );
-    let y = b.mul(&join(name, "mul"), p, ramp)?;
-    Ok(b.reduce_sum(name, y, 1, false))
-}
-
 /// Registration order of the wrapper's children: PSMNet's own, then each filter's.
 const CHILDREN: [&str; 14] = [
     "feature_extraction",
@@ -288,8 +272,7 @@ pub fn build(
         true,
     )?;
     let up = b.squeeze("cost3.squeeze", up, 1)?;
-    let prob = b.softmax("pred3.softmax", up, 1);
-    let disp = disparity_regression(b, "pred3", prob)?;
+    let disp = b.soft_argmax("pred3.softmax", "pred3", up)?;
     b.reorder_params(mark, "", &CHILDREN)?;
     Ok(disp)
 }

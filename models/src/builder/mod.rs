@@ -8,6 +8,7 @@ pub mod blocks;
 mod layers;
 mod order;
 mod shapes;
+mod softmax;
 
 pub use layers::{BnSpec, ConvSpec};
 

@@ -271,8 +271,25 @@ impl Builder {
         self.pool(name, "AveragePool", x, k, s, p)
     }
 
-    pub fn softmax(&mut self, name: &str, x: ValueId, axis: usize) -> ValueId {
+    /// A `Softmax` node; see [`Builder::softmax`] for the lowering the networks use.
+    pub(super) fn softmax_node(&mut self, name: &str, x: ValueId, axis: usize) -> ValueId {
         self.unary(name, "Softmax", x, vec![a("axis", Attr::Int(axis as i64))])
+    }
+
+    pub fn exp(&mut self, name: &str, x: ValueId) -> ValueId {
+        self.unary(name, "Exp", x, vec![])
+    }
+
+    pub fn sub(&mut self, name: &str, x: ValueId, y: ValueId) -> BuildResult<ValueId> {
+        self.binary(name, "Sub", x, y)
+    }
+
+    /// `Transpose` with `perm` (output axis k is input axis `perm[k]`).
+    pub fn transpose(&mut self, name: &str, x: ValueId, perm: &[usize]) -> ValueId {
+        let s = self.shape(x);
+        let out: Vec<Dim> = perm.iter().map(|&k| s[k]).collect();
+        let perm: Vec<i64> = perm.iter().map(|&k| k as i64).collect();
+        self.op(name, "Transpose", &[x], vec![a("perm", ints(&perm))], out)
     }
 
     fn reduce(&mut self, name: &str, op: &str, x: ValueId, axis: usize, keepdims: bool) -> ValueId {
@@ -301,6 +318,10 @@ impl Builder {
 
     pub fn reduce_sum(&mut self, name: &str, x: ValueId, axis: usize, keepdims: bool) -> ValueId {
         self.reduce(name, "ReduceSum", x, axis, keepdims)
+    }
+
+    pub fn reduce_max(&mut self, name: &str, x: ValueId, axis: usize, keepdims: bool) -> ValueId {
+        self.reduce(name, "ReduceMax", x, axis, keepdims)
     }
 
     pub fn reduce_l1(&mut self, name: &str, x: ValueId, axis: usize, keepdims: bool) -> ValueId {

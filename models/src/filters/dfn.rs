@@ -55,7 +55,7 @@ pub fn filter_generator(
     let x = layer(b, "conv11", x, ConvSpec::new(2, 4 * f, taps + 1, 1, 1, 0))?;
     // filters = Softmax2d(x[:, :k²]), bias = x[:, k²:k²+1] (dfn.py:281-290)
     let logits = b.slice(&p("filters"), x, 1, 0, taps)?;
-    let filters = b.softmax(&p("soft_max"), logits, 1);
+    let filters = b.softmax(&p("soft_max"), logits, 1)?;
     let bias = b.slice(&p("filters_biases"), x, 1, taps, taps + 1)?;
     Ok(DynamicFilters { filters, bias })
 }

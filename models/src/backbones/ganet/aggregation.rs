@@ -2,7 +2,7 @@
 //! (`GANet_deep_syncbn_v2.py:248-413`, ops.md §2.5, §7.2). The BN is the vacancy
 //! SynchronizedBatchNorm: standard BN in eval (Q14).
 
-use crate::backbones::psmnet::disparity_regression;
+use crate::builder::blocks::disparity_regression;
 use crate::builder::blocks::{basic_conv, conv2x, sga_block, Conv2xKind, SgaGuidance};
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
 use crate::ir::{Dim, ValueId};
@@ -132,7 +132,7 @@ fn disp_agg(
     let v = b.squeeze(&p("squeeze"), v, 1)?;
     let v = lga2(b, &p("lga1"), v, lg[0])?;
     let v = b.neg(&p("softmin.neg"), v);
-    let v = b.softmax(&p("softmin"), v, 1);
+    let v = b.softmax(&p("softmin"), v, 1)?;
     let v = lga2(b, &p("lga2"), v, lg[1])?;
     let v = b.l1_normalize(&p("normalize"), v, 1)?;
     disparity_regression(b, prefix, v)
