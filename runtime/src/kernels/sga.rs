@@ -12,17 +12,18 @@
 //! accumulated in d order while the pixel is produced (the reference's first-index argmax:
 //! `max_ps(candidate, m)` keeps `m` on ties and NaN candidates, a NaN `m` sticks). So there is
 //! no horizontal reduction on any dependency chain, and `M·w4` is one product per pixel.
-//! Per (n, c) slice ([D,H,W]) and thread, in two sweeps, without materialising the four
-//! direction volumes:
+//! Per (n, c) slice ([D,H,W]) and thread, in two sweeps; `out` is written once, by the
+//! final combine:
 //! 1. `up` (rows bottom → top), vectorised over W: each input row `x[:, y, :]` is packed into
-//!    a blocked buffer [⌈W/8⌉][D][8] (its D rows are H·W apart in `x`, which maps them onto a
-//!    few cache sets; packed, a block's D vectors are contiguous); the recurrence runs from
-//!    the previous blocked row to the current one and each finished row is written to `out`;
-//! 2. top → bottom in bands of 8 rows: the `down` rows (as `up`), each combined with the `up`
-//!    value in `out`; then the band is turned into [W][D][8] (8 rows of a column per vector,
-//!    8×8 register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
+//!    a blocked row [⌈W/8⌉][D][8] (its D rows are H·W apart in `x`, which maps them onto a
+//!    few cache sets, so they are prefetched only a few planes ahead; packed, a block's D
+//!    vectors are contiguous); the recurrence runs from the previous blocked row to the
+//!    current one, and the rows stay in a per-thread blocked copy of the slice;
+//! 2. top → bottom in bands of 8 rows: the band's `down` rows (as `up`, into an 8-row blocked
+//!    buffer); then the band is turned into [W][D][8] (8 rows of a column per vector, 8×8
+//!    register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
 //!    scans run over it, vectorised over the 8 rows; every finished block of 8 columns is
-//!    transposed back and combined into `out` (right, then left).
+//!    transposed back and combined with down and up in the reference order into `out`.
 //!
 //! Padding lanes (x ≥ W in a row's last block, rows ≥ H in the last band) compute on zeros and
 //! are never stored.
@@ -78,7 +79,7 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
         || {
             #[cfg(target_arch = "x86_64")]
             if avx {
-                return Scratch::Avx2(avx2::Bufs::new(d, w));
+                return Scratch::Avx2(avx2::Bufs::new(d, h, w));
             }
             let _ = avx;
             Scratch::Scalar(Scalar::new(d, w))
@@ -291,6 +292,7 @@ fn combine_row(
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::super::transpose::{t8x8_half, t8x8_load};
+    use super::keep_max;
     use std::arch::x86_64::*;
 
     /// Per-thread buffers. "Blocked" rows are [⌈W/8⌉][D][8] (8 pixels of a row per vector,
@@ -300,14 +302,11 @@ mod avx2 {
         d: usize,
         w: usize,
         wb: usize,
-        /// packed input row, previous and current vertical-scan rows (blocked)
-        xb: Vec<f32>,
-        prev: Vec<f32>,
-        cur: Vec<f32>,
-        /// max over D of `prev`, per pixel ([⌈W/8⌉][8])
-        mrow: Vec<f32>,
-        /// the 5 weight rows of a vertical scan, zero-padded to ⌈W/8⌉·8
-        wrow: Vec<f32>,
+        /// the `up` scan, H blocked rows (the whole slice)
+        up: Vec<f32>,
+        /// the `down` scan of the current band, 8 blocked rows
+        down: Vec<f32>,
+        row: RowBufs,
         /// band input, left scan (band layout) and the right scan's last 16 columns
         xh: Vec<f32>,
         lh: Vec<f32>,
@@ -319,19 +318,31 @@ mod avx2 {
         zero: Vec<f32>,
     }
 
+    /// The buffers of one vertical-scan row.
+    struct RowBufs {
+        /// packed input row (blocked)
+        xb: Vec<f32>,
+        /// max over D of the previous row, per pixel ([⌈W/8⌉][8])
+        mrow: Vec<f32>,
+        /// the 5 weight rows of a vertical scan, zero-padded to ⌈W/8⌉·8
+        wrow: Vec<f32>,
+    }
+
     impl Bufs {
-        pub(super) fn new(d: usize, w: usize) -> Self {
+        pub(super) fn new(d: usize, h: usize, w: usize) -> Self {
             let wb = w.div_ceil(8);
             let z = |n: usize| vec![0.0f32; n];
             Bufs {
                 d,
                 w,
                 wb,
-                xb: z(wb * d * 8),
-                prev: z(wb * d * 8),
-                cur: z(wb * d * 8),
-                mrow: z(wb * 8),
-                wrow: z(5 * wb * 8),
+                up: z(h * wb * d * 8),
+                down: z(8 * wb * d * 8),
+                row: RowBufs {
+                    xb: z(wb * d * 8),
+                    mrow: z(wb * 8),
+                    wrow: z(5 * wb * 8),
+                },
                 xh: z(w * d * 8),
                 lh: z(w * d * 8),
                 ring: z(16 * d * 8),
@@ -454,27 +465,29 @@ mod avx2 {
         _mm256_max_ps(t, m)
     }
 
-    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `b.xb` and the direction's weight
-    /// rows (`g` [5,H,W]) into `b.wrow`, then `b.cur` from `b.prev` (`first`: no previous row).
-    /// `next`: offset of the next row of the scan, prefetched plane by plane.
+    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb` and the direction's weight
+    /// rows (`g` [5,H,W]) into `r.wrow`, then the blocked row `cur` from the blocked row `prev`
+    /// (None: the first row of the scan). `next`: offset of the next row of the scan.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
     #[target_feature(enable = "avx2,fma")]
     #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn vrow(
-        b: &mut Bufs,
+    unsafe fn vrow(
+        r: &mut RowBufs,
+        (d, w, wb): (usize, usize, usize),
         x: &[f32],
         g: &[f32],
         y: usize,
         hw: usize,
-        first: bool,
+        prev: Option<&[f32]>,
+        cur: &mut [f32],
         next: Option<isize>,
     ) {
-        let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
+        assert!(cur.len() >= wb * d * 8 && prev.is_none_or(|p| p.len() >= wb * d * 8));
         let w8 = w / 8 * 8;
-        let xb = b.xb.as_mut_ptr();
+        let xb = r.xb.as_mut_ptr();
         for dd in 0..d {
             let src = x.as_ptr().add(dd * hw + y * w);
             prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
@@ -486,68 +499,27 @@ mod avx2 {
             }
         }
         for j in 0..5 {
-            b.wrow[j * wb * 8..j * wb * 8 + w]
+            r.wrow[j * wb * 8..j * wb * 8 + w]
                 .copy_from_slice(&g[j * hw + y * w..j * hw + y * w + w]);
         }
-        let (wp, mp) = (b.wrow.as_ptr(), b.mrow.as_mut_ptr());
-        let (pp, cp) = (b.prev.as_ptr(), b.cur.as_mut_ptr());
+        let (wp, mp) = (r.wrow.as_ptr(), r.mrow.as_mut_ptr());
+        let cp = cur.as_mut_ptr();
         for k in 0..wb {
             let wv: [__m256; 5] =
                 std::array::from_fn(|j| _mm256_loadu_ps(wp.add(j * wb * 8 + 8 * k)));
             let o = (k * d) * 8;
-            let m = if first {
-                first_col(xb.add(o), cp.add(o), d, &wv)
-            } else {
-                next_col(
+            let m = match prev {
+                None => first_col(xb.add(o), cp.add(o), d, &wv),
+                Some(p) => next_col(
                     xb.add(o),
-                    pp.add(o),
+                    p.as_ptr().add(o),
                     cp.add(o),
                     d,
                     &wv,
                     _mm256_loadu_ps(mp.add(8 * k)),
-                )
+                ),
             };
             _mm256_storeu_ps(mp.add(8 * k), m);
-        }
-    }
-
-    /// Row `y` of `out` (`[D,H,W]`) from the blocked `b.cur`: a copy (`combine` false) or
-    /// `out = where(cur < out, out, cur)` (the down row combined with the up value in `out`).
-    /// `next`: offset of the next row of the sweep, prefetched plane by plane.
-    ///
-    /// # Safety
-    /// AVX2 present.
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn unpack(
-        b: &Bufs,
-        out: &mut [f32],
-        y: usize,
-        hw: usize,
-        combine: bool,
-        next: Option<isize>,
-    ) {
-        let (d, w, wb) = (b.d, b.w, b.wb);
-        assert!(out.len() >= d * hw && y * w + w <= hw);
-        let w8 = w / 8 * 8;
-        let cp = b.cur.as_ptr();
-        for dd in 0..d {
-            let dst = out.as_mut_ptr().add(dd * hw + y * w);
-            prefetch_row(out.as_ptr().add(y * w), dd, d, hw, w, next);
-            for k in 0..w / 8 {
-                let c = _mm256_loadu_ps(cp.add((k * d + dd) * 8));
-                let v = if combine {
-                    // where(o < a, a, o) with o = down, a = up is max_ps(a, o)
-                    _mm256_max_ps(_mm256_loadu_ps(dst.add(8 * k)), c)
-                } else {
-                    c
-                };
-                _mm256_storeu_ps(dst.add(8 * k), v);
-            }
-            for l in 0..w - w8 {
-                let c = *cp.add(((wb - 1) * d + dd) * 8 + l);
-                let o = dst.add(w8 + l);
-                *o = if combine { super::keep_max(c, *o) } else { c };
-            }
         }
     }
 
@@ -591,28 +563,31 @@ mod avx2 {
         }
     }
 
-    /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block: `o = where(o < r, r, o);
-    /// o = where(o < l, l, o)` at `rows(i)`.
+    /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block, in the reference's
+    /// combine order: `o = down; o = where(o < up, up, o); … right; … left` (each
+    /// `where(o < a, a, o)` is `max_ps(a, o)`: the ordered `<` is false on NaN, so a NaN `o`
+    /// sticks). `vert(i)` = (up, down, out) pointers of row i.
     #[inline(always)]
     unsafe fn combine4(
         r: [__m256; 4],
         l: [__m256; 4],
-        rows: impl Fn(usize) -> *mut f32,
+        vert: impl Fn(usize) -> (*const f32, *const f32, *mut f32),
         i0: usize,
         nr: usize,
     ) {
         for k in 0..4 {
             if i0 + k < nr {
-                let p = rows(i0 + k);
-                let o = _mm256_max_ps(r[k], _mm256_loadu_ps(p));
+                let (u, dn, p) = vert(i0 + k);
+                let o = _mm256_max_ps(_mm256_loadu_ps(u), _mm256_loadu_ps(dn));
+                let o = _mm256_max_ps(r[k], o);
                 _mm256_storeu_ps(p, _mm256_max_ps(l[k], o));
             }
         }
     }
 
     /// The right and left scans of rows y0 .. y0 + nr (nr ≤ 8), vectorised over the rows, and
-    /// their combine into `out` (which holds where(down < up, up, down) for those rows):
-    /// `o = where(o < right, right, o); o = where(o < left, left, o)`.
+    /// the combine of all four directions into those rows of `out` (up from `b.up`, down from
+    /// `b.down`).
     ///
     /// # Safety
     /// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
@@ -628,8 +603,12 @@ mod avx2 {
         nr: usize,
         hw: usize,
     ) {
-        let (d, w) = (b.d, b.w);
+        let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
+        assert!(b.up.len() >= (y0 + nr) * wb * d * 8 && b.down.len() >= nr * wb * d * 8);
+        let (up, down) = (b.up.as_ptr(), b.down.as_ptr());
+        // element (row i of the band, plane dd, pixel x) of the blocked up / down rows
+        let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
         to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
@@ -676,19 +655,26 @@ mod avx2 {
                 for dd in 0..d {
                     let rp = std::array::from_fn(|j| ring.add(slot(x0 + j) + dd * 8) as *const f32);
                     let lp = std::array::from_fn(|j| lh.add(col(x0 + j) + dd * 8) as *const f32);
-                    let rows = |i: usize| op.add(dd * hw + (y0 + i) * w + x0);
-                    combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), rows, 0, nr);
-                    combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), rows, 4, nr);
+                    let vert = |i: usize| {
+                        (
+                            up.add(blk(y0 + i, dd, x0)),
+                            down.add(blk(i, dd, x0)),
+                            op.add(dd * hw + (y0 + i) * w + x0),
+                        )
+                    };
+                    combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), vert, 0, nr);
+                    combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), vert, 4, nr);
                 }
             }
         }
         for xx in w / 8 * 8..w {
             for dd in 0..d {
                 for i in 0..nr {
-                    let o = op.add(dd * hw + (y0 + i) * w + xx);
+                    let (uv, dv) = (*up.add(blk(y0 + i, dd, xx)), *down.add(blk(i, dd, xx)));
                     let rv = *ring.add(slot(xx) + dd * 8 + i);
                     let lv = *lh.add(col(xx) + dd * 8 + i);
-                    *o = super::keep_max(super::keep_max(*o, rv), lv);
+                    *op.add(dd * hw + (y0 + i) * w + xx) =
+                        keep_max(keep_max(keep_max(dv, uv), rv), lv);
                 }
             }
         }
@@ -700,23 +686,75 @@ mod avx2 {
     /// AVX2 present.
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out: &mut [f32]) {
-        let (d, w) = (b.d, b.w);
-        let hw = h * w;
-        assert!(x.len() == d * hw && out.len() == d * hw);
-        // Sweep 1: up (bottom → top) into `out`.
-        for (i, y) in (0..h).rev().enumerate() {
-            vrow(b, x, g[1], y, hw, i == 0, (y > 0).then_some(-(w as isize)));
-            unpack(b, out, y, hw, false, (y > 0).then_some(-(w as isize)));
-            std::mem::swap(&mut b.prev, &mut b.cur);
+        let (d, w, wb) = (b.d, b.w, b.wb);
+        let (hw, row) = (h * w, wb * d * 8);
+        let dims = (d, w, wb);
+        assert!(x.len() == d * hw && out.len() == d * hw && b.up.len() == h * row);
+        // Sweep 1: up (bottom → top), each row straight into its place in `b.up`.
+        for y in (0..h).rev() {
+            let (head, tail) = b.up.split_at_mut((y + 1) * row);
+            let prev = (y + 1 < h).then(|| &tail[..row]);
+            let next = (y > 0).then_some(-(w as isize));
+            vrow(
+                &mut b.row,
+                dims,
+                x,
+                g[1],
+                y,
+                hw,
+                prev,
+                &mut head[y * row..],
+                next,
+            );
         }
-        // Sweep 2: bands of 8 rows top → bottom: the down rows (combined with up), then the
-        // band's right and left scans (combined in turn).
+        // Sweep 2: bands of 8 rows top → bottom: the down rows into `b.down` (row y0 − 1 of
+        // the previous band is its slot 7, still there when row y0 reads it), then the band's
+        // right and left scans and the combine into `out`.
         for y0 in (0..h).step_by(8) {
             let nr = 8.min(h - y0);
             for y in y0..y0 + nr {
-                vrow(b, x, g[0], y, hw, y == 0, (y + 1 < h).then_some(w as isize));
-                unpack(b, out, y, hw, true, (y + 1 < h).then_some(w as isize));
-                std::mem::swap(&mut b.prev, &mut b.cur);
+                let i = y - y0;
+                let next = (y + 1 < h).then_some(w as isize);
+                if y == 0 {
+                    vrow(
+                        &mut b.row,
+                        dims,
+                        x,
+                        g[0],
+                        y,
+                        hw,
+                        None,
+                        &mut b.down[..row],
+                        next,
+                    );
+                } else if i == 0 {
+                    let (head, tail) = b.down.split_at_mut(7 * row);
+                    vrow(
+                        &mut b.row,
+                        dims,
+                        x,
+                        g[0],
+                        y,
+                        hw,
+                        Some(&tail[..row]),
+                        head,
+                        next,
+                    );
+                } else {
+                    let (head, tail) = b.down.split_at_mut(i * row);
+                    let prev = Some(&head[(i - 1) * row..]);
+                    vrow(
+                        &mut b.row,
+                        dims,
+                        x,
+                        g[0],
+                        y,
+                        hw,
+                        prev,
+                        &mut tail[..row],
+                        next,
+                    );
+                }
             }
             hband(b, x, g[2], g[3], out, y0, nr, hw);
         }
