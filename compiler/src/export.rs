@@ -19,6 +19,9 @@ pub struct ExportRequest {
     pub precision: Precision,
     pub functions: bool,
     pub fold_bn: bool,
+    /// With fp16: module prefixes kept in float32; `None` = the variant's default
+    /// ([`Variant::fp16_keep_fp32`]).
+    pub keep_fp32: Option<Vec<String>>,
 }
 
 impl ExportRequest {
@@ -31,6 +34,7 @@ impl ExportRequest {
             precision: Precision::Fp32,
             functions: true,
             fold_bn: true,
+            keep_fp32: None,
         }
     }
 }
@@ -42,6 +46,10 @@ pub struct ExportReport {
     pub nodes: usize,
     /// Scalars stored in the model's initializers.
     pub stored_params: usize,
+    /// Of those, stored as float32 (all of them unless fp16).
+    pub fp32_params: usize,
+    /// With fp16: the module prefixes kept in float32.
+    pub kept_fp32: Vec<String>,
     /// Learnable parameters of the reference network (its `parameters()` count).
     pub reference_params: usize,
     pub custom_ops: Vec<String>,
@@ -80,6 +88,16 @@ pub fn export(req: &ExportRequest, progress: &mut dyn FnMut(&str)) -> Result<Exp
     };
     passes::prune::run(&mut graph);
     progress("lowering to ONNX ...");
+    let keep_fp32: Vec<String> = match (&req.keep_fp32, req.precision) {
+        (_, Precision::Fp32) => vec![],
+        (Some(k), _) => k.clone(),
+        (None, _) => req
+            .variant
+            .fp16_keep_fp32()
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+    };
     let mut metadata = vec![("dafc.bn_folded".to_string(), bn_folded.to_string())];
     metadata.push((
         "dafc.reference_params".to_string(),
@@ -92,12 +110,16 @@ pub fn export(req: &ExportRequest, progress: &mut dyn FnMut(&str)) -> Result<Exp
             precision: req.precision,
             functions: req.functions,
             metadata,
+            keep_fp32: keep_fp32.clone(),
         },
     )?;
-    let stored_params = graph
-        .params
-        .iter()
-        .filter(|p| p.value.is_some())
+    let stored = || graph.params.iter().filter(|p| p.value.is_some());
+    let stored_params = stored().map(|p| p.shape.iter().product::<usize>()).sum();
+    let fp32_params = stored()
+        .filter(|p| {
+            req.precision == Precision::Fp32
+                || keep_fp32.iter().any(|k| p.name.starts_with(k.as_str()))
+        })
         .map(|p| p.shape.iter().product::<usize>())
         .sum();
     let bytes = e
@@ -108,6 +130,8 @@ pub fn export(req: &ExportRequest, progress: &mut dyn FnMut(&str)) -> Result<Exp
         nodes: e.model.graph.node.len(),
         bytes,
         stored_params,
+        fp32_params,
+        kept_fp32: keep_fp32,
         reference_params,
         custom_ops: e.custom_ops,
         bn_folded,

@@ -114,6 +114,21 @@ impl Variant {
             })
     }
 
+    /// Modules (parameter-name prefixes) that an fp16 export keeps in float32 by default.
+    ///
+    /// Chosen by measurement on the fixture networks (fp16 storage, fp32 compute, mean drift
+    /// from float32 in px, onnxruntime): psmnet-sga rounds to 0.105 px with everything in fp16,
+    /// 0.12 with only `sga_costAgg` rounded, 0.055 with only `dres*`/`classif*`, 0.032 with only
+    /// `feature_extraction`; gcnet-sga 0.058, and 0.026 with `sga_costAgg` kept. Every other
+    /// variant stays within 0.05 px fully in fp16 (the issue-7 target).
+    pub fn fp16_keep_fp32(&self) -> &'static [&'static str] {
+        match (self.backbone, self.filter) {
+            (Backbone::PSMNet, Filter::Sga) => &["sga_costAgg", "dres", "classif"],
+            (Backbone::GCNet, Filter::Sga) => &["sga_costAgg"],
+            _ => &[],
+        }
+    }
+
     /// Input H and W must be multiples of this (ops.md Q18, reference README §7).
     pub fn size_multiple(&self) -> usize {
         match (self.backbone, self.filter) {

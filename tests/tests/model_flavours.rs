@@ -65,19 +65,56 @@ fp16_tests! {
     fp16_ganet_none => "ganet", fp16_ganet_sabf => "ganet-sabf", fp16_ganet_dfn => "ganet-dfn", fp16_ganet_pac => "ganet-pac",
 }
 
-// Known misses of the 0.05 px target (issue 7), measured on both runtimes: gcnet-sga 0.058 px,
-// psmnet-sga 0.105 px mean drift. The synthetic SGA nets amplify the weights' fp16 rounding
-// (their float32 noise is already the largest of all variants); keeping the whole SGA block in
-// float32 only brings psmnet-sga to 0.072 px. Kept visible as ignored tests, not as a looser bound.
+// psmnet-sga and gcnet-sga meet the target with their default fp16 policy, which keeps the
+// modules they are sensitive to in float32 (`Variant::fp16_keep_fp32`: fully in fp16 they drift
+// 0.105 and 0.058 px). The policy itself is checked below: what is stored in which precision.
 #[test]
-#[ignore = "fp16 drift 0.058 px > 0.05 px target (issue 7 note)"]
 fn fp16_gcnet_sga() {
     fp16("gcnet-sga");
 }
 #[test]
-#[ignore = "fp16 drift 0.105 px > 0.05 px target (issue 7 note)"]
 fn fp16_psmnet_sga() {
     fp16("psmnet-sga");
+}
+
+/// The default fp16 policy of psmnet-sga: feature extraction in float16, the cost aggregation
+/// it is sensitive to in float32; `keep_fp32 = Some(vec![])` stores everything in float16.
+#[test]
+fn fp16_policy_stores_the_sensitive_modules_in_fp32() {
+    use dafc::export::{export, ExportRequest};
+    use dafc::onnx::Precision;
+    use onnx_protobuf::tensor_proto::DataType;
+    use onnx_protobuf::{Message, ModelProto};
+    let v = Variant::parse("psmnet-sga").unwrap();
+    let stored = |keep: Option<Vec<String>>| {
+        let mut req = ExportRequest::new(v, Settings::default().with_size(256, 256));
+        req.precision = Precision::Fp16;
+        req.keep_fp32 = keep;
+        let r = export(&req, &mut |_| {}).unwrap();
+        let m = ModelProto::parse_from_bytes(&r.bytes).unwrap();
+        let of = |prefix: &str, dt: DataType| {
+            m.graph
+                .initializer
+                .iter()
+                .filter(|t| t.name.starts_with(prefix) && t.data_type == dt as i32)
+                .count()
+        };
+        (
+            of("feature_extraction", DataType::FLOAT16),
+            of("sga_costAgg", DataType::FLOAT16),
+            of("sga_costAgg", DataType::FLOAT),
+            r.fp32_params,
+        )
+    };
+    let (fe16, sga16, sga32, fp32) = stored(None);
+    assert!(
+        fe16 > 0 && sga16 == 0 && sga32 > 0,
+        "{fe16} {sga16} {sga32}"
+    );
+    assert!(fp32 > 0);
+    let (fe16, sga16, _, fp32) = stored(Some(vec![]));
+    assert!(fe16 > 0 && sga16 > 0, "{fe16} {sga16}");
+    assert_eq!(fp32, 0);
 }
 
 /// A `--dynamic` export: at the fixture size it meets the fixture's bounds on both runtimes and

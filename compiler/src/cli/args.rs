@@ -77,8 +77,15 @@ pub struct ExportArgs {
     /// SABF/DFN/PAC dilation.
     #[arg(long, default_value_t = 2)]
     pub dilation: usize,
+    /// fp16 = float16 storage, float32 compute. Modules the variant is known to be sensitive to
+    /// stay float32 (see `--keep-fp32`).
     #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
     pub precision: PrecisionArg,
+    /// With fp16: comma-separated module prefixes kept in float32 (e.g. `sga_costAgg,dres`), or
+    /// `none` to store every parameter in fp16. Default: the variant's own list (psmnet-sga and
+    /// gcnet-sga keep their cost aggregation; the others none).
+    #[arg(long, value_name = "PREFIXES")]
+    pub keep_fp32: Option<String>,
     /// Leave out the custom ops' function bodies (the model then needs dafc's kernels).
     #[arg(long)]
     pub no_functions: bool,

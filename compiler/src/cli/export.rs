@@ -40,6 +40,16 @@ pub fn run(a: ExportArgs) -> Result<i32> {
         PrecisionArg::Fp32 => Precision::Fp32,
         PrecisionArg::Fp16 => Precision::Fp16,
     };
+    req.keep_fp32 = a.keep_fp32.as_deref().map(|s| {
+        s.split(',')
+            .map(str::trim)
+            .filter(|k| !k.is_empty() && *k != "none")
+            .map(str::to_string)
+            .collect()
+    });
+    if a.keep_fp32.is_some() && req.precision != Precision::Fp16 {
+        bail!("--keep-fp32 only applies to --precision fp16");
+    }
     req.functions = !a.no_functions;
     req.fold_bn = !a.no_fold_bn;
     if a.weights.is_none() {
@@ -96,6 +106,20 @@ pub fn run(a: ExportArgs) -> Result<i32> {
             report.custom_ops.join(", ")
         }
     );
+    if req.precision == Precision::Fp16 {
+        let fp16 = report.stored_params - report.fp32_params;
+        println!(
+            "  precision    fp16 storage, fp32 compute: {} parameters in fp16 ({:.0}%), {} kept fp32{}",
+            group(fp16),
+            100.0 * fp16 as f64 / report.stored_params.max(1) as f64,
+            group(report.fp32_params),
+            if report.kept_fp32.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", report.kept_fp32.join(", "))
+            }
+        );
+    }
     println!("  file size    {:.1} MB", report.bytes.len() as f64 / 1e6);
     Ok(0)
 }

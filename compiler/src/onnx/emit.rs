@@ -31,6 +31,9 @@ pub struct EmitOptions {
     pub functions: bool,
     /// Extra `metadata_props`.
     pub metadata: Vec<(String, String)>,
+    /// With [`Precision::Fp16`]: parameters whose name starts with one of these prefixes (module
+    /// paths) stay float32.
+    pub keep_fp32: Vec<String>,
 }
 
 /// The opset of the default domain we emit.
@@ -79,9 +82,12 @@ pub fn emit(graph: &Graph, weights: &Weights, opts: &EmitOptions) -> Result<Emit
             );
         }
         let name = &graph.value(v).name;
+        let keep = opts
+            .keep_fp32
+            .iter()
+            .any(|k| p.name.starts_with(k.as_str()));
         match opts.precision {
-            Precision::Fp32 => g.initializer.push(proto::tensor_f32(name, &p.shape, data)),
-            Precision::Fp16 => {
+            Precision::Fp16 if !keep => {
                 let stored = format!("{name}.f16");
                 g.initializer
                     .push(proto::tensor_f16(&stored, &p.shape, data));
@@ -94,6 +100,7 @@ pub fn emit(graph: &Graph, weights: &Weights, opts: &EmitOptions) -> Result<Emit
                     vec![proto::attr_int("to", DataType::FLOAT as i64)],
                 ));
             }
+            _ => g.initializer.push(proto::tensor_f32(name, &p.shape, data)),
         }
     }
     for (v, data) in &graph.constants {
