@@ -83,8 +83,11 @@ fn sga(
         name,
         op: op("SemiGlobalAggregation", &attrs(&[], &[])),
         bytes: bytes_of(&full, c * d * h * w),
-        // per element and direction 5 mul + 4 add + 1 max, plus 3 compares/selects to combine
-        flops: n * (4.0 * 10.0 + 3.0),
+        // per element and direction 4 mul + 4 add + 1 max (M·w4 is one product per pixel, not
+        // per disparity: + 4·H·W), plus 3 maxes to combine. These are FP-pipe ops whichever way
+        // they are counted: on Zen 1 mul and max share two pipes, add the other two, so the
+        // mul+add peak (one 8-wide mul and one 8-wide add per cycle) bounds them.
+        flops: n * (4.0 * 9.0 + 3.0) + (c * h * w) as f64 * 4.0,
         full,
         small,
         scale: c as f64 / c_small as f64,
