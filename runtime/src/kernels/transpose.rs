@@ -1,4 +1,6 @@
-//! Out-of-place matrix transpose (used by SGA to turn a row of D-vectors around).
+//! Transposes for SGA: an out-of-place matrix transpose (the scalar SGA path turns each row
+//! of D-vectors around with it) and 8×8 register transposes straight from memory
+//! ([`t8x8_half`], [`t8x8_load`]: the AVX2 SGA path's band layout and its way back).
 //!
 //! `dst[c·dst_stride + r] = src[r·src_stride + c]` for `r < rows`, `c < cols`.
 
