@@ -20,7 +20,8 @@ fn sga_simd_boundaries_bit_exactly() {
     let mut seed = 1500;
     for d in [7, 8, 9, 15, 16, 17] {
         for w in [7, 8, 9, 16, 17] {
-            for h in [1, 2, 5] {
+            // the AVX2 path works on bands of 8 rows: heights around the band edges
+            for h in [1, 2, 3, 5, 7, 8, 9, 16, 17] {
                 let mut rng = Rng::new(seed);
                 cases::sga_sized(&mut rng, seed, d, h, w).check();
                 seed += 1;
