@@ -116,16 +116,21 @@ pub fn validate(m: &ModelProto, label: &str) -> Result<(), ReadError> {
     Ok(())
 }
 
+/// A name from the file as it appears in a message (control characters escaped).
+fn esc(name: &str) -> String {
+    name.escape_debug().to_string()
+}
+
 /// A node's name for messages: its name, else its first output, else its op type and index.
 fn node_label(n: &NodeProto, index: usize) -> String {
     let what = if !n.name.is_empty() {
-        n.name.clone()
+        esc(&n.name)
     } else if let Some(o) = n.output.iter().find(|o| !o.is_empty()) {
-        format!("#{index} (output {o})")
+        format!("#{index} (output {})", esc(o))
     } else {
         format!("#{index}")
     };
-    format!("{what} ({})", n.op_type)
+    format!("{what} ({})", esc(&n.op_type))
 }
 
 struct Checker<'a> {
@@ -142,7 +147,7 @@ impl Checker<'_> {
         ReadError::MissingTensor {
             label: self.label.to_string(),
             user,
-            tensor: tensor.to_string(),
+            tensor: esc(tensor),
             scope: if scope == "the graph" {
                 String::new()
             } else {
@@ -167,7 +172,7 @@ impl Checker<'_> {
         for t in &g.initializer {
             check_tensor(t).map_err(|problem| ReadError::Tensor {
                 label: self.label.to_string(),
-                what: format!("initializer '{}'", t.name),
+                what: format!("initializer '{}'", esc(&t.name)),
                 problem,
             })?;
         }
@@ -201,7 +206,11 @@ impl Checker<'_> {
         }
         for o in &g.output {
             if !known.contains(o.name.as_str()) {
-                return Err(self.missing(format!("graph output '{}'", o.name), &o.name, scope));
+                return Err(self.missing(
+                    format!("graph output '{}'", esc(&o.name)),
+                    &o.name,
+                    scope,
+                ));
             }
         }
         Ok(())
@@ -222,14 +231,14 @@ impl Checker<'_> {
                     what: format!(
                         "node {} attribute {} (tensor '{}')",
                         node_label(n, index),
-                        a.name,
-                        t.name
+                        esc(&a.name),
+                        esc(&t.name)
                     ),
                     problem,
                 })?;
             }
             for sub in a.g.as_ref().into_iter().chain(&a.graphs) {
-                let inner = format!("subgraph {} of node {}", a.name, node_label(n, index));
+                let inner = format!("subgraph {} of node {}", esc(&a.name), node_label(n, index));
                 self.depth += 1;
                 let r = self.graph(sub, known, &inner);
                 self.depth -= 1;
@@ -240,7 +249,7 @@ impl Checker<'_> {
     }
 
     fn function(&mut self, f: &FunctionProto) -> Result<(), ReadError> {
-        let scope = format!("function {}::{}", f.domain, f.name);
+        let scope = format!("function {}::{}", esc(&f.domain), esc(&f.name));
         let mut known: HashSet<&str> = f.input.iter().map(String::as_str).collect();
         for n in &f.node {
             known.extend(n.output.iter().map(String::as_str));
@@ -259,7 +268,7 @@ impl Checker<'_> {
         }
         for o in &f.output {
             if !known.contains(o.as_str()) {
-                return Err(self.missing(format!("function output '{o}'"), o, &scope));
+                return Err(self.missing(format!("function output '{}'", esc(o)), o, &scope));
             }
         }
         Ok(())
