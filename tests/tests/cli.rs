@@ -7,17 +7,8 @@ use dafc_models::zoo::Variant;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The `dafc` binary of this build (`target/<profile>/dafc`, next to the `deps/` folder this test
-/// runs from; `cargo test --workspace` and `scripts/test.sh` build it).
 fn dafc() -> Command {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("dafc");
-    assert!(
-        bin.exists(),
-        "{} is missing: cargo build -p dafc first",
-        bin.display()
-    );
-    Command::new(bin)
+    Command::new(dafc_conformance::dafc_binary())
 }
 
 fn run(args: &[&str]) -> Output {

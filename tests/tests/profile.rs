@@ -4,7 +4,6 @@
 
 use dafc_conformance::op_cases;
 use dafc_runtime::{Backend, Session, SessionOptions, Threads};
-use std::path::Path;
 use std::process::Command;
 
 fn case(name: &str) -> dafc_conformance::OpCase {
@@ -59,13 +58,7 @@ fn an_ort_session_without_profiling_says_so() {
 
 #[test]
 fn bench_writes_json_with_the_breakdown() {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("dafc");
-    assert!(
-        bin.exists(),
-        "{} is missing: cargo build -p dafc",
-        bin.display()
-    );
+    let bin = dafc_conformance::dafc_binary();
     let c = case("sga_n1c2d5_13x21");
     let json = std::env::temp_dir().join(format!("dafc-bench-{}.json", std::process::id()));
     for runtime in ["tract", "ort"] {
