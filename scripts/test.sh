@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite, as CI runs it (.ci/run calls exactly this script):
 # set-up, formatting, lints, the release build (which writes target/release/libdafc_ort.so),
-# the Rust tests (tract, the ort crate, error cases), then the Python onnxruntime tests that
-# load libdafc_ort.so. Stops at the first failing step.
+# the Rust tests (tract, the ort crate, error cases), the Python onnxruntime tests that load
+# libdafc_ort.so, then a short run of every fuzz target (DAFC_FUZZ_SECS each, default 20; 0
+# skips it). Stops at the first failing step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -31,5 +32,16 @@ cargo test --release --workspace --no-fail-fast
 step "Python onnxruntime with libdafc_ort.so"
 # The script prints one line per test and a final "N passed, N failed" line.
 .venv/bin/python tests/python/test_ops_ort.py --lib target/release/libdafc_ort.so
+
+# A crash, an allocation past 2 GB or a 10 s hang in any reader fails here. Its own ASan
+# build (fuzz/target, not shared with the build above), then ${DAFC_FUZZ_SECS} s per target.
+fuzz_secs="${DAFC_FUZZ_SECS:-20}"
+if [ "$fuzz_secs" != 0 ]; then
+  step "fuzz smoke: every target of fuzz/ for ${fuzz_secs} s from the committed seeds"
+  if ! cargo fuzz --version >/dev/null 2>&1; then
+    cargo install cargo-fuzz --version 0.13.2 --locked
+  fi
+  scripts/fuzz.sh --smoke "$fuzz_secs"
+fi
 
 printf '\nall tests passed\n' >&2
