@@ -13,16 +13,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use tract_onnx::pb;
 
-/// The `dafc` binary of this build (next to the `deps/` folder this test runs from).
 fn dafc() -> Command {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("dafc");
-    assert!(
-        bin.exists(),
-        "{} is missing: cargo build -p dafc first",
-        bin.display()
-    );
-    Command::new(bin)
+    Command::new(dafc_conformance::dafc_binary())
 }
 
 fn run(args: &[&str]) -> Output {
@@ -168,7 +160,15 @@ fn onnx_node_naming_a_missing_tensor_is_refused() {
 
 #[test]
 fn onnx_initializer_whose_data_disagrees_with_its_dims_is_refused() {
-    let cases: [(&str, Vec<i64>, Vec<u8>, Vec<f32>, &[&str]); 4] = [
+    /// name, dims, raw_data, float_data, message parts
+    type Case = (
+        &'static str,
+        Vec<i64>,
+        Vec<u8>,
+        Vec<f32>,
+        &'static [&'static str],
+    );
+    let cases: [Case; 4] = [
         (
             "short_raw",
             vec![2, 3],
