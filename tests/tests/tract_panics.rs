@@ -1,6 +1,7 @@
-//! Inputs on which tract 0.23.10 itself panics, found by the `onnx_model` fuzz target: loading
-//! them through `Session` (no dafc reader in front, as a library user would) is an error naming
-//! the model, not a crash. `dafc run` refuses them earlier, in its own reader.
+//! Inputs on which tract 0.23.10 itself panics, found by the `onnx_model` fuzz target (two
+//! distinct panics in 2 × 600 s): loading them through `Session` (no dafc reader in front, as a
+//! library user would) is an error naming the model, not a crash. `dafc run` refuses them
+//! earlier, in its own reader.
 
 use dafc_conformance::reference_dir;
 use dafc_conformance::rewrite::{read_model, to_bytes};
@@ -13,7 +14,7 @@ fn tract() -> SessionOptions {
     }
 }
 
-fn assert_tract_panic_is_an_error(bytes: &[u8], label: &str) {
+fn assert_tract_panic_is_an_error(bytes: &[u8], label: &str, dafc_says: &str) {
     let err = match Session::from_bytes(bytes, label, tract()) {
         Ok(_) => panic!("{label}: tract accepted it"),
         Err(e) => format!("{e:#}"),
@@ -27,7 +28,7 @@ fn assert_tract_panic_is_an_error(bytes: &[u8], label: &str) {
     let e = dafc::onnx::read::parse(bytes, label)
         .unwrap_err()
         .to_string();
-    assert!(e.contains(label) && e.contains("names tensor"), "{e}");
+    assert!(e.contains(label) && e.contains(dafc_says), "{e}");
     eprintln!("ok: {err}\n    dafc: {e}");
 }
 
@@ -37,19 +38,49 @@ fn assert_tract_panic_is_an_error(bytes: &[u8], label: &str) {
 fn a_graph_output_nothing_produces() {
     let mut m = read_model(&reference_dir().join("ops/sga_n1c2d5_13x21/model.onnx")).unwrap();
     m.graph.as_mut().unwrap().output[0].name = "Z".into();
-    assert_tract_panic_is_an_error(&to_bytes(&m), "output_z.onnx");
+    assert_tract_panic_is_an_error(&to_bytes(&m), "output_z.onnx", "names tensor 'Z'");
 }
 
-/// The fuzzer's own finds (also seeds of fuzz/corpus/onnx_model/): the same panic at the top
-/// level and inside an `If` branch.
+/// tract-onnx's `create_tensor` (tensor.rs:191) has `unimplemented!("FIXME, raw tensor
+/// loading")` for a STRING tensor stored in raw_data.
+#[test]
+fn a_string_initializer_in_raw_data() {
+    let mut m = read_model(&reference_dir().join("ops/sga_n1c2d5_13x21/model.onnx")).unwrap();
+    m.graph
+        .as_mut()
+        .unwrap()
+        .initializer
+        .push(tract_onnx::pb::TensorProto {
+            name: "s".into(),
+            dims: vec![2],
+            data_type: tract_onnx::pb::tensor_proto::DataType::String as i32,
+            raw_data: b"ab".to_vec(),
+            ..Default::default()
+        });
+    assert_tract_panic_is_an_error(
+        &to_bytes(&m),
+        "string_raw.onnx",
+        "initializer 's': STRING values cannot be stored in raw_data",
+    );
+}
+
+/// The fuzzer's own finds (also seeds of fuzz/corpus/onnx_model/): the missing-tensor panic at
+/// the top level and inside an `If` branch, and the raw STRING initializer.
 #[test]
 fn the_fuzzer_finds() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../fuzz/corpus/onnx_model");
-    for f in [
-        "tract_panic_missing_output.onnx",
-        "tract_panic_subgraph_missing_tensor.onnx",
+    for (f, dafc_says) in [
+        ("tract_panic_missing_output.onnx", "names tensor 'y'"),
+        (
+            "tract_panic_subgraph_missing_tensor.onnx",
+            "in subgraph else_branch",
+        ),
+        (
+            "tract_panic_string_raw_data.onnx",
+            "STRING values cannot be stored in raw_data",
+        ),
     ] {
         let bytes = std::fs::read(format!("{dir}/{f}")).unwrap();
-        assert_tract_panic_is_an_error(&bytes, f);
+        assert_tract_panic_is_an_error(&bytes, f, dafc_says);
     }
 }
