@@ -1,37 +1,12 @@
 //! The `dafc` command line as a user meets it: listing, exporting, inspecting, running, and the
 //! error messages (with a non-zero exit that is not a panic's 101) for bad input.
 
+use dafc_conformance::cli::{assert_fails_with, run, stderr, stdout};
 use dafc_conformance::models::{fixture_weights, work_dir};
 use dafc_formats::state_dict::{self, Entry, StateDict};
 use dafc_models::zoo::Variant;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn dafc() -> Command {
-    Command::new(dafc_conformance::dafc_binary())
-}
-
-fn run(args: &[&str]) -> Output {
-    dafc().args(args).output().expect("run dafc")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).to_string()
-}
-
-/// A failure a user can read: exit code 1 (not a panic's 101), the message names the problem.
-fn assert_fails_with(o: &Output, parts: &[&str]) {
-    assert_eq!(o.status.code(), Some(1), "exit code; stderr: {}", stderr(o));
-    let e = stderr(o);
-    assert!(!e.contains("panicked"), "panic: {e}");
-    for p in parts {
-        assert!(e.contains(p), "stderr lacks {p:?}: {e}");
-    }
-}
+use std::process::Command;
 
 fn tmp(name: &str) -> PathBuf {
     work_dir().join(format!("cli_{}_{name}", std::process::id()))
@@ -39,7 +14,7 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn list_shows_the_19_variants_and_the_paper_counts() {
-    let o = run(&["list"]);
+    let o = run(["list"]);
     assert!(o.status.success());
     let s = stdout(&o);
     for v in Variant::all() {
@@ -58,7 +33,7 @@ fn list_shows_the_19_variants_and_the_paper_counts() {
 #[test]
 fn export_then_inspect_a_small_model() {
     let out = tmp("dispnetc.onnx");
-    let o = run(&[
+    let o = run([
         "export",
         "dispnetc-pac",
         "--height",
@@ -78,7 +53,7 @@ fn export_then_inspect_a_small_model() {
         s.contains("custom ops   Correlation1D, PixelAdaptiveConv"),
         "{s}"
     );
-    let o = run(&["inspect", out.to_str().unwrap()]);
+    let o = run(["inspect", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s = stdout(&o);
     for p in [
@@ -99,27 +74,27 @@ fn bad_cli_input_gets_a_clear_message() {
     let out = tmp("x.onnx");
     let o = out.to_str().unwrap();
     assert_fails_with(
-        &run(&["export", "dispnet-sga", "-o", o]),
+        &run(["export", "dispnet-sga", "-o", o]),
         &["unknown variant 'dispnet-sga'", "dispnetc-sga"],
     );
     assert_fails_with(
-        &run(&[
+        &run([
             "export", "ganet", "--height", "100", "--width", "192", "-o", o,
         ]),
         &["input height 100", "multiple of 48"],
     );
     assert_fails_with(
-        &run(&[
+        &run([
             "export", "psmnet", "--height", "128", "--width", "256", "-o", o,
         ]),
         &["at least 256"],
     );
     assert_fails_with(
-        &run(&["export", "gcnet", "--height", "64", "-o", o]),
+        &run(["export", "gcnet", "--height", "64", "-o", o]),
         &["both --height and --width"],
     );
     assert_fails_with(
-        &run(&[
+        &run([
             "export",
             "gcnet",
             "--max-disp",
@@ -134,11 +109,11 @@ fn bad_cli_input_gets_a_clear_message() {
         &["max disparity 190"],
     );
     assert_fails_with(
-        &run(&["export", "gcnet", "-o", "/nonexistent-dir/x.onnx"]),
+        &run(["export", "gcnet", "-o", "/nonexistent-dir/x.onnx"]),
         &["cannot write /nonexistent-dir/x.onnx", "does not exist"],
     );
     assert_fails_with(
-        &run(&[
+        &run([
             "export",
             "gcnet",
             "--weights",
@@ -156,11 +131,11 @@ fn bad_cli_input_gets_a_clear_message() {
     let junk = tmp("junk.onnx");
     std::fs::write(&junk, b"definitely not protobuf \xff\xff\xff").unwrap();
     assert_fails_with(
-        &run(&["inspect", junk.to_str().unwrap()]),
+        &run(["inspect", junk.to_str().unwrap()]),
         &["junk.onnx", "not a valid ONNX model"],
     );
     assert_fails_with(
-        &run(&[
+        &run([
             "run",
             junk.to_str().unwrap(),
             "--input",
@@ -188,7 +163,7 @@ fn weight_binding_errors_name_the_keys_and_shapes() {
         .into_entries();
     let out = tmp("w.onnx");
     let export = |w: &Path| {
-        run(&[
+        run([
             "export",
             "gcnet",
             "--weights",
@@ -216,7 +191,7 @@ fn weight_binding_errors_name_the_keys_and_shapes() {
         &["missing.safetensors", "1 missing key(s): conv1.weight"],
     );
     // ... which --allow-missing accepts
-    let o = run(&[
+    let o = run([
         "export",
         "gcnet",
         "--weights",
@@ -299,7 +274,7 @@ fn a_hostile_pickle_is_refused_and_nothing_runs() {
     let _ = std::fs::remove_file(&marker);
     let evil = tmp("evil.pth");
     std::fs::write(&evil, hostile_legacy(&marker)).unwrap();
-    let o = run(&[
+    let o = run([
         "export",
         "gcnet",
         "--weights",
@@ -327,7 +302,7 @@ fn real_checkpoints_import_like_safetensors() {
         let mut models = Vec::new();
         for w in [ckpt.as_path(), st.as_path()] {
             let out = tmp(&format!("{file}.{}.onnx", models.len()));
-            let o = run(&[
+            let o = run([
                 "export",
                 fixture,
                 "--weights",
@@ -400,7 +375,7 @@ fn generic_run_and_check_on_an_op_fixture() {
     let mut args: Vec<String> = vec!["run".into(), model.display().to_string()];
     args.extend(inputs.iter().cloned());
     args.extend(["--output-dir".into(), dir.display().to_string()]);
-    let o = dafc().args(&args).output().unwrap();
+    let o = run(&args);
     assert!(o.status.success(), "{}", stderr(&o));
     let (_, got) = dafc_formats::npy::read_f32(dir.join("Y.npy")).unwrap();
     let (_, want) = dafc_formats::npy::read_f32(case.join("output.npy")).unwrap();
@@ -414,7 +389,7 @@ fn generic_run_and_check_on_an_op_fixture() {
         "--expect".into(),
         case.join("output.npy").display().to_string(),
     ]);
-    let o = dafc().args(&args).output().unwrap();
+    let o = run(&args);
     let out = stdout(&o);
     assert!(
         out.contains("tract+dafc vs onnxruntime+dafc") && out.contains("max abs 0.000e0"),
@@ -429,7 +404,7 @@ fn generic_run_and_check_on_an_op_fixture() {
 
     // a model exported with bodies passes on all three
     let exported = tmp("check_dispnetc_dfn.onnx");
-    let o = run(&[
+    let o = run([
         "export",
         "dispnetc-dfn",
         "--height",
@@ -440,7 +415,7 @@ fn generic_run_and_check_on_an_op_fixture() {
         exported.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&["check", exported.to_str().unwrap()]);
+    let o = run(["check", exported.to_str().unwrap()]);
     assert!(o.status.success(), "{}\n{}", stdout(&o), stderr(&o));
     assert!(
         stdout(&o).contains("onnxruntime (function bodies)") && stdout(&o).contains("check passed"),

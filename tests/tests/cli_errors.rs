@@ -6,36 +6,13 @@
 //! Models are the shared single-op fixtures (a few hundred bytes) rewritten with tract's prost
 //! types, and one small DispNetC export; inputs are tiny.
 
+use dafc_conformance::cli::{assert_fails_with, run, stderr};
 use dafc_conformance::models::work_dir;
 use dafc_conformance::reference_dir;
 use dafc_conformance::rewrite::{read_model, to_bytes};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use tract_onnx::pb;
-
-fn dafc() -> Command {
-    Command::new(dafc_conformance::dafc_binary())
-}
-
-fn run(args: &[&str]) -> Output {
-    dafc().args(args).output().expect("run dafc")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-/// Exit code 1 (a panic exits with 101, an abort by signal has no code), no panic message,
-/// every part in the message.
-fn assert_fails_with(o: &Output, parts: &[&str]) {
-    let e = stderr(o);
-    assert_eq!(o.status.code(), Some(1), "exit code; stderr: {e}");
-    assert!(!e.contains("panicked"), "panic: {e}");
-    for p in parts {
-        assert!(e.contains(p), "stderr lacks {p:?}: {e}");
-    }
-    eprintln!("ok: {}", e.lines().next().unwrap_or(""));
-}
 
 fn tmp(name: &str) -> PathBuf {
     work_dir().join(format!("clierr_{}_{name}", std::process::id()))
@@ -81,7 +58,7 @@ fn run_corr1d(model: &Path, right: &Path, extra: &[&str]) -> Output {
         s(&dir),
     ];
     args.extend_from_slice(extra);
-    dafc().args(&args).output().unwrap()
+    run(&args)
 }
 
 fn npy_with_header(header: &str, data: &[u8]) -> Vec<u8> {
@@ -101,7 +78,7 @@ fn onnx_truncated_is_refused_naming_the_file() {
     let cut = write("cut.onnx", &bytes[..bytes.len() / 2]);
     for cmd in ["inspect", "check"] {
         assert_fails_with(
-            &run(&[cmd, s(&cut)]),
+            &run([cmd, s(&cut)]),
             &["cut.onnx", "not a valid ONNX model", "truncated"],
         );
     }
@@ -128,7 +105,7 @@ fn onnx_wrong_ir_version_is_refused() {
             msg.as_str(),
             "dafc reads IR versions 3 to 14",
         ];
-        assert_fails_with(&run(&["inspect", s(&p)]), &parts);
+        assert_fails_with(&run(["inspect", s(&p)]), &parts);
         let right = op_case("corr1d_n2c8_13x21_d12").join("input_Right.npy");
         assert_fails_with(&run_corr1d(&p, &right, &[]), &parts);
     }
@@ -140,7 +117,7 @@ fn onnx_node_naming_a_missing_tensor_is_refused() {
     m.graph.as_mut().unwrap().node[0].input[2] = "G_upp".into();
     let p = write_model("missing_tensor.onnx", &m);
     assert_fails_with(
-        &run(&["inspect", s(&p)]),
+        &run(["inspect", s(&p)]),
         &[
             "missing_tensor.onnx",
             "node SemiGlobalAggregation_0 (SemiGlobalAggregation) input 2",
@@ -153,7 +130,7 @@ fn onnx_node_naming_a_missing_tensor_is_refused() {
     m.graph.as_mut().unwrap().output[0].name = "Z".into();
     let p = write_model("missing_output.onnx", &m);
     assert_fails_with(
-        &run(&["inspect", s(&p)]),
+        &run(["inspect", s(&p)]),
         &["missing_output.onnx", "graph output 'Z'", "tensor 'Z'"],
     );
 }
@@ -219,7 +196,7 @@ fn onnx_initializer_whose_data_disagrees_with_its_dims_is_refused() {
         let p = write_model(&file, &m);
         let mut all = vec![file.as_str()];
         all.extend_from_slice(parts);
-        assert_fails_with(&run(&["inspect", s(&p)]), &all);
+        assert_fails_with(&run(["inspect", s(&p)]), &all);
     }
     // a Constant node's tensor is checked like an initializer
     let mut m = fixture("corr1d_n2c8_13x21_d12");
@@ -244,7 +221,7 @@ fn onnx_initializer_whose_data_disagrees_with_its_dims_is_refused() {
     });
     let p = write_model("constant.onnx", &m);
     assert_fails_with(
-        &run(&["inspect", s(&p)]),
+        &run(["inspect", s(&p)]),
         &[
             "constant.onnx",
             "node k (Constant) attribute value (tensor 'kv')",
@@ -269,7 +246,7 @@ fn onnx_custom_attribute_of_the_wrong_type_is_refused_naming_node_and_attribute(
         "node PixelAdaptiveConv_0 (PixelAdaptiveConv)",
         "attribute kernel_size must be an INT, found FLOAT 5",
     ];
-    assert_fails_with(&run(&["inspect", s(&p)]), &parts);
+    assert_fails_with(&run(["inspect", s(&p)]), &parts);
     let case = op_case("pac_4d_k5d2_n2_13x21");
     let inputs: Vec<String> = ["X", "Guide", "W", "B"]
         .iter()
@@ -286,7 +263,7 @@ fn onnx_custom_attribute_of_the_wrong_type_is_refused_naming_node_and_attribute(
     for runtime in ["tract", "ort"] {
         let mut a = args.clone();
         a.extend(["--runtime".into(), runtime.into()]);
-        assert_fails_with(&dafc().args(&a).output().unwrap(), &parts);
+        assert_fails_with(&run(&a), &parts);
     }
     // a STRING where an INT belongs
     let mut m = fixture("corr1d_n2c8_13x21_d12");
@@ -295,7 +272,7 @@ fn onnx_custom_attribute_of_the_wrong_type_is_refused_naming_node_and_attribute(
     a.s = b"twelve".to_vec();
     let p = write_model("string_max_disparity.onnx", &m);
     assert_fails_with(
-        &run(&["inspect", s(&p)]),
+        &run(["inspect", s(&p)]),
         &[
             "string_max_disparity.onnx",
             "node Correlation1D_0 (Correlation1D)",
@@ -376,17 +353,14 @@ fn pfm_bad_header_and_overflowing_size_are_refused() {
     ];
     for (name, bytes, parts) in cases {
         let p = write(name, bytes);
-        let o = dafc()
-            .args([
-                "check",
-                s(&model),
-                &format!("--input=Left={}", case.join("input_Left.npy").display()),
-                &format!("--input=Right={}", case.join("input_Right.npy").display()),
-                "--expect",
-                s(&p),
-            ])
-            .output()
-            .unwrap();
+        let o = run([
+            "check",
+            s(&model),
+            &format!("--input=Left={}", case.join("input_Left.npy").display()),
+            &format!("--input=Right={}", case.join("input_Right.npy").display()),
+            "--expect",
+            s(&p),
+        ]);
         let mut all = vec!["--expect", name];
         all.extend_from_slice(parts);
         assert_fails_with(&o, &all);
@@ -478,7 +452,7 @@ fn dispnetc(dynamic: bool) -> PathBuf {
 }
 
 fn run_stereo(model: &Path, left: &Path, right: &Path) -> Output {
-    run(&[
+    run([
         "run",
         s(model),
         "--left",
@@ -631,7 +605,7 @@ fn a_size_breaking_the_rule_of_a_dynamic_model_is_refused_naming_the_rule() {
     );
     let spec_l = format!("left={}", l.display());
     let spec_r = format!("right={}", l.display());
-    let o = run(&[
+    let o = run([
         "run",
         s(&m),
         "--input",
