@@ -19,11 +19,12 @@
 //!    few cache sets, so they are prefetched only a few planes ahead; packed, a block's D
 //!    vectors are contiguous); the recurrence runs from the previous blocked row to the
 //!    current one, and the rows stay in a per-thread blocked copy of the slice;
-//! 2. top → bottom in bands of 8 rows: the band's `down` rows (as `up`, into an 8-row blocked
-//!    buffer); then the band is turned into [W][D][8] (8 rows of a column per vector, 8×8
-//!    register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
+//! 2. top → bottom in bands of 8 rows: the band's `down` rows (as `up`, in two alternating
+//!    blocked rows), each merged into its `up` row as the combine's first step
+//!    (`max(up, down)`, in place); then the band is turned into [W][D][8] (8 rows of a column
+//!    per vector, 8×8 register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
 //!    scans run over it, vectorised over the 8 rows; every finished block of 8 columns is
-//!    transposed back and combined with down and up in the reference order into `out`.
+//!    transposed back and combined with that max in the reference order into `out`.
 //!
 //! Padding lanes (x ≥ W in a row's last block, rows ≥ H in the last band) compute on zeros and
 //! are never stored.
@@ -302,9 +303,9 @@ mod avx2 {
         d: usize,
         w: usize,
         wb: usize,
-        /// the `up` scan, H blocked rows (the whole slice)
+        /// the `up` scan, H blocked rows (the whole slice); sweep 2 turns each into max(up, down)
         up: Vec<f32>,
-        /// the `down` scan of the current band, 8 blocked rows
+        /// the `down` scan, the current and the previous blocked row
         down: Vec<f32>,
         row: RowBufs,
         /// band input, left scan (band layout) and the right scan's last 16 columns
@@ -337,7 +338,7 @@ mod avx2 {
                 w,
                 wb,
                 up: z(h * wb * d * 8),
-                down: z(8 * wb * d * 8),
+                down: z(2 * wb * d * 8),
                 row: RowBufs {
                     xb: z(wb * d * 8),
                     mrow: z(wb * 8),
@@ -467,7 +468,8 @@ mod avx2 {
 
     /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb` and the direction's weight
     /// rows (`g` [5,H,W]) into `r.wrow`, then the blocked row `cur` from the blocked row `prev`
-    /// (None: the first row of the scan). `next`: offset of the next row of the scan.
+    /// (None: the first row of the scan). `next`: offset of the next row of the scan. With
+    /// `up` (the down scan), that blocked up row becomes max(up, cur), the combine's first step.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
@@ -483,7 +485,10 @@ mod avx2 {
         prev: Option<&[f32]>,
         cur: &mut [f32],
         next: Option<isize>,
+        up: Option<&mut [f32]>,
     ) {
+        assert!(up.as_ref().is_none_or(|u| u.len() >= wb * d * 8));
+        let up = up.map(|u| u.as_mut_ptr());
         assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
         assert!(cur.len() >= wb * d * 8 && prev.is_none_or(|p| p.len() >= wb * d * 8));
         let w8 = w / 8 * 8;
@@ -520,6 +525,15 @@ mod avx2 {
                 ),
             };
             _mm256_storeu_ps(mp.add(8 * k), m);
+            if let Some(u) = up {
+                // The combine's first step, `o = down; o = where(o < up, up, o)`, in place in
+                // the up row: the combine reads one vertical result instead of two, and the
+                // down scan needs only its previous row.
+                for v in 0..d {
+                    let (pu, pd) = (u.add(o + 8 * v), cp.add(o + 8 * v));
+                    _mm256_storeu_ps(pu, _mm256_max_ps(_mm256_loadu_ps(pu), _mm256_loadu_ps(pd)));
+                }
+            }
         }
     }
 
@@ -571,23 +585,59 @@ mod avx2 {
     unsafe fn combine4(
         r: [__m256; 4],
         l: [__m256; 4],
-        vert: impl Fn(usize) -> (*const f32, *const f32, *mut f32),
+        vert: impl Fn(usize) -> (*const f32, *mut f32),
         i0: usize,
         nr: usize,
     ) {
         for k in 0..4 {
             if i0 + k < nr {
-                let (u, dn, p) = vert(i0 + k);
-                let o = _mm256_max_ps(_mm256_loadu_ps(u), _mm256_loadu_ps(dn));
+                let (ud, p) = vert(i0 + k);
+                let o = _mm256_loadu_ps(ud);
                 let o = _mm256_max_ps(r[k], o);
                 _mm256_storeu_ps(p, _mm256_max_ps(l[k], o));
             }
         }
     }
 
+    /// Where the combine of one band reads and writes: rows y0 .. y0 + nr; `up` (the whole
+    /// slice, blocked) already holds max(up, down) for these rows (see [`vrow`]); `right` (a
+    /// ring of 16 columns) and `left` in band layout; `out` [D,H,W].
+    struct Combine {
+        d: usize,
+        w: usize,
+        wb: usize,
+        hw: usize,
+        y0: usize,
+        nr: usize,
+        up: *const f32,
+        right: *const f32,
+        left: *const f32,
+        out: *mut f32,
+    }
+
+    /// The combine of the block of 8 columns at xb (a multiple of 8), every plane: the right /
+    /// left columns are transposed back to rows (two halves of 4 rows) and combined with
+    /// max(up, down) in the reference order ([`combine4`]).
+    #[inline(always)]
+    unsafe fn combine_block(c: &Combine, xb: usize) {
+        let (d, w, wb) = (c.d, c.w, c.wb);
+        let blk = |i: usize, dd: usize| ((i * wb + xb / 8) * d + dd) * 8;
+        for dd in 0..d {
+            let rp = std::array::from_fn(|j| c.right.add(((xb + j) & 15) * d * 8 + dd * 8));
+            let lp = std::array::from_fn(|j| c.left.add((xb + j) * d * 8 + dd * 8));
+            let vert = |i: usize| {
+                (
+                    c.up.add(blk(c.y0 + i, dd)),
+                    c.out.add(dd * c.hw + (c.y0 + i) * w + xb),
+                )
+            };
+            combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), vert, 0, c.nr);
+            combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), vert, 4, c.nr);
+        }
+    }
+
     /// The right and left scans of rows y0 .. y0 + nr (nr ≤ 8), vectorised over the rows, and
-    /// the combine of all four directions into those rows of `out` (up from `b.up`, down from
-    /// `b.down`).
+    /// the combine of all four directions into those rows of `out` (max(up, down) from `b.up`).
     ///
     /// # Safety
     /// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
@@ -605,16 +655,15 @@ mod avx2 {
     ) {
         let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
-        assert!(b.up.len() >= (y0 + nr) * wb * d * 8 && b.down.len() >= nr * wb * d * 8);
-        let (up, down) = (b.up.as_ptr(), b.down.as_ptr());
-        // element (row i of the band, plane dd, pixel x) of the blocked up / down rows
+        assert!(b.up.len() >= (y0 + nr) * wb * d * 8);
+        let up = b.up.as_ptr();
+        // element (row i of the slice, plane dd, pixel x) of the blocked up rows
         let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
         to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
         let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
         let col = |x: usize| x * d * 8;
-        let slot = |x: usize| (x & 15) * d * 8;
         let wts = |g: &[f32], x: usize| -> [__m256; 5] {
             std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add((x * 5 + j) * 8)))
         };
@@ -638,6 +687,19 @@ mod avx2 {
         // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 columns is
         // combined into `out` (transposed back to rows on the way).
         let op = out.as_mut_ptr();
+        let slot = |x: usize| (x & 15) * d * 8;
+        let ctx = Combine {
+            d,
+            w,
+            wb,
+            hw,
+            y0,
+            nr,
+            up,
+            right: ring,
+            left: lh,
+            out: op,
+        };
         let mut m = first_col(xh, ring, d, &wts(&b.wr, 0));
         for xx in 0..w {
             if xx > 0 {
@@ -651,30 +713,16 @@ mod avx2 {
                 );
             }
             if xx % 8 == 7 {
-                let x0 = xx - 7;
-                for dd in 0..d {
-                    let rp = std::array::from_fn(|j| ring.add(slot(x0 + j) + dd * 8) as *const f32);
-                    let lp = std::array::from_fn(|j| lh.add(col(x0 + j) + dd * 8) as *const f32);
-                    let vert = |i: usize| {
-                        (
-                            up.add(blk(y0 + i, dd, x0)),
-                            down.add(blk(i, dd, x0)),
-                            op.add(dd * hw + (y0 + i) * w + x0),
-                        )
-                    };
-                    combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), vert, 0, nr);
-                    combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), vert, 4, nr);
-                }
+                combine_block(&ctx, xx - 7);
             }
         }
         for xx in w / 8 * 8..w {
             for dd in 0..d {
                 for i in 0..nr {
-                    let (uv, dv) = (*up.add(blk(y0 + i, dd, xx)), *down.add(blk(i, dd, xx)));
+                    let ud = *up.add(blk(y0 + i, dd, xx));
                     let rv = *ring.add(slot(xx) + dd * 8 + i);
                     let lv = *lh.add(col(xx) + dd * 8 + i);
-                    *op.add(dd * hw + (y0 + i) * w + xx) =
-                        keep_max(keep_max(keep_max(dv, uv), rv), lv);
+                    *op.add(dd * hw + (y0 + i) * w + xx) = keep_max(keep_max(ud, rv), lv);
                 }
             }
         }
@@ -705,56 +753,35 @@ mod avx2 {
                 prev,
                 &mut head[y * row..],
                 next,
+                None,
             );
         }
-        // Sweep 2: bands of 8 rows top → bottom: the down rows into `b.down` (row y0 − 1 of
-        // the previous band is its slot 7, still there when row y0 reads it), then the band's
-        // right and left scans and the combine into `out`.
+        // Sweep 2: bands of 8 rows top → bottom: the down rows (alternating between the two
+        // rows of `b.down`, each merged into its up row), then the band's right and left scans
+        // and the combine into `out`.
         for y0 in (0..h).step_by(8) {
             let nr = 8.min(h - y0);
             for y in y0..y0 + nr {
-                let i = y - y0;
                 let next = (y + 1 < h).then_some(w as isize);
-                if y == 0 {
-                    vrow(
-                        &mut b.row,
-                        dims,
-                        x,
-                        g[0],
-                        y,
-                        hw,
-                        None,
-                        &mut b.down[..row],
-                        next,
-                    );
-                } else if i == 0 {
-                    let (head, tail) = b.down.split_at_mut(7 * row);
-                    vrow(
-                        &mut b.row,
-                        dims,
-                        x,
-                        g[0],
-                        y,
-                        hw,
-                        Some(&tail[..row]),
-                        head,
-                        next,
-                    );
+                // rows alternate between the two slots of `b.down`
+                let (even, odd) = b.down.split_at_mut(row);
+                let (cur, prev) = if y % 2 == 0 {
+                    (even, &odd[..])
                 } else {
-                    let (head, tail) = b.down.split_at_mut(i * row);
-                    let prev = Some(&head[(i - 1) * row..]);
-                    vrow(
-                        &mut b.row,
-                        dims,
-                        x,
-                        g[0],
-                        y,
-                        hw,
-                        prev,
-                        &mut tail[..row],
-                        next,
-                    );
-                }
+                    (odd, &even[..])
+                };
+                vrow(
+                    &mut b.row,
+                    dims,
+                    x,
+                    g[0],
+                    y,
+                    hw,
+                    (y > 0).then_some(prev),
+                    cur,
+                    next,
+                    Some(&mut b.up[y * row..(y + 1) * row]),
+                );
             }
             hband(b, x, g[2], g[3], out, y0, nr, hw);
         }
