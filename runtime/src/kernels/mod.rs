@@ -14,6 +14,7 @@
 //! | `SegAwareBilateralFilter` | [`sabf`] | no: normalised weights (bit-exact) applied with FMA |
 //! | `Correlation1D` | [`corr1d`] | no: FMA, same channel order |
 //! | `ConcatCostVolume` | [`ccv`] | yes (data movement) |
+//! | ONNX `Conv` 3×3×3, stride 1, pad 1 (not an `ai.dafstereo` op; called directly) | [`winograd`] | no: Winograd F(2×2×2, 3×3×3), FMA GEMM |
 
 // Off x86_64 the SIMD branches are compiled out, which leaves their bookkeeping (`let mut`
 // chunk starts, the `avx` flags, the detection import) unused there; that is expected.
@@ -34,6 +35,7 @@ pub mod sabf;
 pub mod sga;
 pub mod simd;
 mod transpose;
+pub mod winograd;
 
 use dafc_ops::{DafOp, OpError, Tensor, TensorView};
 

@@ -1,0 +1,119 @@
+//! The 64 independent products of one block, `M[p] = U[p] · V[p]` (cout × cin times
+//! cin × tiles), with a register-blocked micro-kernel.
+//!
+//! Layouts (all f32):
+//! - `U` packed once: `[64 points][cout panels of MR][cin][MR]`, zero rows past cout, so one
+//!   panel's weights for one input channel are MR consecutive floats (broadcast one by one);
+//! - `V` `[64][cin][ts]`: tiles are the lanes (ts a multiple of 8), one vector load per
+//!   8 tiles;
+//! - `M` `[64][cout_pad][ts]`: the same lanes, so the output transform reads rows of tiles.
+//!
+//! The micro-kernel keeps MR × NV accumulators of 8 tiles (12 of the 16 ymm registers at 4 × 3):
+//! per input channel NV loads of V and MR broadcasts of U feed MR·NV FMAs. For one point the
+//! operands are small (V[p]: cin·ts floats, 8 KB at cin = 64, ts = 32; U[p]: cin·cout) and
+//! stay in L1 while every panel and tile group is computed.
+
+/// Output channels per micro-tile.
+pub(super) const MR: usize = 4;
+/// Vectors of 8 tiles per micro-tile (fewer in the last tile group of a block).
+const NV: usize = 3;
+/// Tiles per micro-tile.
+const NR: usize = 8 * NV;
+
+/// `u[(o·cin + c)·64 + p]` → `[64][panels][cin][MR]`.
+pub(super) fn pack(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
+    let panels = cout.div_ceil(MR);
+    let mut up = vec![0.0f32; 64 * panels * cin * MR];
+    for o in 0..cout {
+        let (t, m) = (o / MR, o % MR);
+        for c in 0..cin {
+            for p in 0..64 {
+                up[((p * panels + t) * cin + c) * MR + m] = u[(o * cin + c) * 64 + p];
+            }
+        }
+    }
+    up
+}
+
+/// `m[p][o][0..ts] = Σ_c u[p][o][c] · v[p][c][0..ts]` for all 64 points and `panels·MR` rows
+/// (`ts` a multiple of 8).
+pub(super) fn block(
+    up: &[f32],
+    cin: usize,
+    panels: usize,
+    v: &[f32],
+    m: &mut [f32],
+    ts: usize,
+    avx: bool,
+) {
+    assert!(ts % 8 == 0 && cin > 0);
+    let (usz, vsz, msz) = (panels * cin * MR, cin * ts, panels * MR * ts);
+    assert!(up.len() >= 64 * usz && v.len() >= 64 * vsz && m.len() >= 64 * msz);
+    for p in 0..64 {
+        let (u, v, m) = (&up[p * usz..], &v[p * vsz..], &mut m[p * msz..]);
+        for t in 0..panels {
+            let u = &u[t * cin * MR..(t + 1) * cin * MR];
+            for t0 in (0..ts).step_by(NR) {
+                let nr = NR.min(ts - t0);
+                let m = &mut m[t * MR * ts + t0..];
+                #[cfg(target_arch = "x86_64")]
+                if avx {
+                    // SAFETY: AVX2+FMA present. Reads u[..cin·MR] and v[t0 + c·ts + (0..nr)] for
+                    // c < cin (t0 + nr ≤ ts), writes m[i·ts + (0..nr)] for i < MR (this panel's
+                    // rows): all inside the slices asserted above.
+                    unsafe {
+                        match nr / 8 {
+                            3 => tile_avx2::<3>(u, &v[t0..], ts, cin, m),
+                            2 => tile_avx2::<2>(u, &v[t0..], ts, cin, m),
+                            _ => tile_avx2::<1>(u, &v[t0..], ts, cin, m),
+                        }
+                    }
+                    continue;
+                }
+                tile_scalar(u, &v[t0..], ts, cin, m, nr);
+            }
+        }
+    }
+}
+
+/// Portable MR × nr tile (separate mul and add: `mul_add` is a libm call on x86 without FMA).
+fn tile_scalar(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32], nr: usize) {
+    let mut acc = [[0.0f32; NR]; MR];
+    for c in 0..cin {
+        let vc = &v[c * ts..c * ts + nr];
+        for (i, a) in acc.iter_mut().enumerate() {
+            let w = u[c * MR + i];
+            for (ai, &x) in a.iter_mut().zip(vc) {
+                *ai += w * x;
+            }
+        }
+    }
+    for (i, a) in acc.iter().enumerate() {
+        m[i * ts..i * ts + nr].copy_from_slice(&a[..nr]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tile_avx2<const NVEC: usize>(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let (up, vp, mp) = (u.as_ptr(), v.as_ptr(), m.as_mut_ptr());
+    let mut acc = [[_mm256_setzero_ps(); NVEC]; MR];
+    for c in 0..cin {
+        let mut x = [_mm256_setzero_ps(); NVEC];
+        for (k, xk) in x.iter_mut().enumerate() {
+            *xk = _mm256_loadu_ps(vp.add(c * ts + 8 * k));
+        }
+        for (i, ai) in acc.iter_mut().enumerate() {
+            let w = _mm256_broadcast_ss(&*up.add(c * MR + i));
+            for (a, &xk) in ai.iter_mut().zip(&x) {
+                *a = _mm256_fmadd_ps(w, xk, *a);
+            }
+        }
+    }
+    for (i, ai) in acc.iter().enumerate() {
+        for (k, a) in ai.iter().enumerate() {
+            _mm256_storeu_ps(mp.add(i * ts + 8 * k), *a);
+        }
+    }
+}

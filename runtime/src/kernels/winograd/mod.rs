@@ -1,0 +1,366 @@
+//! A 3×3×3 convolution (stride 1, zero pad 1, dilation 1, group 1, NCDHW f32) by Winograd
+//! F(2×2×2, 3×3×3): 64 products per 2×2×2 output tile and input/output channel pair instead of
+//! 216, i.e. 3.375× fewer multiplications than a direct (im2col + GEMM) convolution.
+//!
+//! The weights are transformed once (`U = G g Gᵀ` on each axis, [`transform::weight_tile`]) and
+//! packed for the micro-kernel ([`gemm::pack`]). A run then walks *blocks* of tiles — up to
+//! `rows` tile rows of one tile plane, each up to `chunk` tiles long along x — sized so that the
+//! block's transformed input V (64 points × cin × tiles) and products M (64 × cout × tiles) take
+//! about [`BLOCK_BYTES`]. Per block:
+//! 1. input transform ([`transform::input_zy`], [`transform::input_x`]): per input channel and
+//!    tile row, the 4×4×(2·tiles + 2) input patch is copied into a zero-padded scratch (unit
+//!    stride along w), transformed on z and y row by row, then on x, into `V[p][c][tile]`;
+//! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
+//! 3. output transform ([`transform::output_zy`], [`transform::output_x`]) with bias and ReLU,
+//!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
+//!    on zero padding).
+//!
+//! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (per
+//! thread scratch); a block's arithmetic does not depend on which thread runs it, so every
+//! thread count gives bit-identical results. Not bit-exact with a direct convolution: the
+//! transforms round differently (error ~1e-6 · |values| · sqrt(27·cin), see the tests).
+
+mod gemm;
+mod transform;
+
+#[cfg(test)]
+mod tests;
+
+use super::pool::{self, SharedOut};
+use super::{simd, Threads};
+use dafc_ops::OpError;
+
+const OP: &str = "WinogradConv3d";
+
+/// Scratch for V and M of one block: L2-sized (512 KB on Zen 1) would make blocks of 16–32
+/// tiles at 64 channels; the GEMM's working set per point (V[p], U[p], M[p]) is what must stay
+/// in L1/L2, V and M as a whole are streamed once, so a larger block (fewer, longer rows) wins.
+const BLOCK_BYTES: usize = 1 << 20;
+
+/// A 3×3×3, stride 1, pad 1 convolution with its weights transformed and packed once.
+#[derive(Debug, Clone)]
+pub struct WinogradConv3d {
+    cin: usize,
+    cout: usize,
+    /// cout panels of [`gemm::MR`] rows
+    panels: usize,
+    /// `U` packed by [`gemm::pack`]
+    u: Vec<f32>,
+    /// `[cout]`, zeros without a bias
+    bias: Vec<f32>,
+    relu: bool,
+}
+
+fn input_err(input: &'static str, problem: String) -> OpError {
+    OpError::Input {
+        op: OP,
+        input,
+        problem,
+    }
+}
+
+/// Where one block lies: tile plane `tz` of batch item `ni`, tile rows `ty0 .. ty0 + rows`,
+/// tiles `tx0 .. tx0 + len` of each row; a row takes `lp` (len rounded up to 8) lanes.
+#[derive(Debug, Clone, Copy)]
+struct Block {
+    ni: usize,
+    tz: usize,
+    ty0: usize,
+    rows: usize,
+    tx0: usize,
+    len: usize,
+    lp: usize,
+}
+
+/// The block grid of one run.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    d: usize,
+    h: usize,
+    w: usize,
+    td: usize,
+    th: usize,
+    tw: usize,
+    /// tile rows per block
+    rows: usize,
+    /// tiles per block row (the last chunk of a row may be shorter)
+    chunk: usize,
+    chunks: usize,
+    groups: usize,
+}
+
+impl Grid {
+    fn new(d: usize, h: usize, w: usize, cin: usize, cout_pad: usize) -> Self {
+        let (td, th, tw) = (d.div_ceil(2), h.div_ceil(2), w.div_ceil(2));
+        let target = (BLOCK_BYTES / (64 * 4 * (cin + cout_pad))).clamp(8, 512);
+        let full = tw.next_multiple_of(8);
+        let (rows, chunk) = if full >= target {
+            let chunks = tw.div_ceil(target);
+            (1, tw.div_ceil(chunks).next_multiple_of(8))
+        } else {
+            ((target / full).clamp(1, th), tw)
+        };
+        Grid {
+            d,
+            h,
+            w,
+            td,
+            th,
+            tw,
+            rows,
+            chunk,
+            chunks: tw.div_ceil(chunk),
+            groups: th.div_ceil(rows),
+        }
+    }
+
+    fn items_per_image(&self) -> usize {
+        self.td * self.groups * self.chunks
+    }
+
+    /// Lanes of the largest block.
+    fn max_lanes(&self) -> usize {
+        self.rows * self.max_lp()
+    }
+
+    fn max_lp(&self) -> usize {
+        self.chunk.min(self.tw).next_multiple_of(8)
+    }
+
+    fn block(&self, item: usize) -> Block {
+        let per = self.items_per_image();
+        let (ni, rest) = (item / per, item % per);
+        let (tz, rest) = (
+            rest / (self.groups * self.chunks),
+            rest % (self.groups * self.chunks),
+        );
+        let (g, ch) = (rest / self.chunks, rest % self.chunks);
+        let (ty0, tx0) = (g * self.rows, ch * self.chunk);
+        let len = self.chunk.min(self.tw - tx0);
+        Block {
+            ni,
+            tz,
+            ty0,
+            rows: self.rows.min(self.th - ty0),
+            tx0,
+            len,
+            lp: len.next_multiple_of(8),
+        }
+    }
+}
+
+/// Per-thread buffers, sized for the largest block.
+struct Scratch {
+    v: Vec<f32>,
+    m: Vec<f32>,
+    patch: Vec<f32>,
+    tmp: Vec<f32>,
+    q: Vec<f32>,
+}
+
+impl WinogradConv3d {
+    /// `weights` in ONNX layout [cout, cin, 3, 3, 3]; `bias` [cout] or None; `relu`: apply
+    /// max(0, ·) after the bias.
+    pub fn new(
+        weights: &[f32],
+        cout: usize,
+        cin: usize,
+        bias: Option<&[f32]>,
+        relu: bool,
+    ) -> Result<Self, OpError> {
+        if cin == 0 || cout == 0 {
+            return Err(input_err(
+                "W",
+                format!("needs cout ≥ 1 and cin ≥ 1, got cout {cout}, cin {cin}"),
+            ));
+        }
+        let want = cout.checked_mul(cin).and_then(|v| v.checked_mul(27));
+        if want != Some(weights.len()) {
+            return Err(input_err(
+                "W",
+                format!(
+                    "has {} elements, [cout {cout}, cin {cin}, 3, 3, 3] needs {}",
+                    weights.len(),
+                    want.map_or("more than usize::MAX".to_string(), |v| v.to_string())
+                ),
+            ));
+        }
+        if let Some(b) = bias {
+            if b.len() != cout {
+                return Err(input_err(
+                    "B",
+                    format!("has {} elements, cout is {cout}", b.len()),
+                ));
+            }
+        }
+        let mut u = vec![0.0f32; cout * cin * 64];
+        for (ut, g) in u.chunks_exact_mut(64).zip(weights.chunks_exact(27)) {
+            ut.copy_from_slice(&transform::weight_tile(g));
+        }
+        Ok(WinogradConv3d {
+            cin,
+            cout,
+            panels: cout.div_ceil(gemm::MR),
+            u: gemm::pack(&u, cout, cin),
+            bias: bias.map_or_else(|| vec![0.0; cout], <[f32]>::to_vec),
+            relu,
+        })
+    }
+
+    pub fn cin(&self) -> usize {
+        self.cin
+    }
+
+    pub fn cout(&self) -> usize {
+        self.cout
+    }
+
+    /// x: [n, cin, d, h, w] → out: [n, cout, d, h, w] (stride 1, zero pad 1, dilation 1,
+    /// group 1). Every element of `out` is written.
+    pub fn run(
+        &self,
+        x_shape: [usize; 5],
+        x: &[f32],
+        out: &mut [f32],
+        threads: Threads,
+    ) -> Result<(), OpError> {
+        self.run_with(x_shape, x, out, threads, simd::avx2_fma())
+    }
+
+    /// [`WinogradConv3d::run`] with the instruction set chosen by the caller (`avx` is only
+    /// honoured where AVX2+FMA exist): the tests compare both paths without the global
+    /// [`simd::force_scalar`] switch, which other tests running in parallel would see.
+    pub(crate) fn run_with(
+        &self,
+        x_shape: [usize; 5],
+        x: &[f32],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError> {
+        let avx = avx && simd::avx2_fma();
+        let [n, c, d, h, w] = x_shape;
+        if c != self.cin {
+            return Err(input_err(
+                "X",
+                format!(
+                    "shape {x_shape:?} has {c} channels, the weights have cin {}",
+                    self.cin
+                ),
+            ));
+        }
+        let spatial = d.checked_mul(h).and_then(|v| v.checked_mul(w));
+        let xlen = spatial.and_then(|s| s.checked_mul(n)?.checked_mul(c));
+        if xlen != Some(x.len()) {
+            return Err(input_err(
+                "X",
+                format!(
+                    "has {} elements, its shape {x_shape:?} says otherwise",
+                    x.len()
+                ),
+            ));
+        }
+        let olen = spatial.and_then(|s| s.checked_mul(n)?.checked_mul(self.cout));
+        if olen != Some(out.len()) {
+            return Err(input_err(
+                "(output)",
+                format!(
+                    "buffer has {} elements, [{n}, {}, {d}, {h}, {w}] needs {}",
+                    out.len(),
+                    self.cout,
+                    olen.map_or("more than usize::MAX".to_string(), |v| v.to_string())
+                ),
+            ));
+        }
+        if out.is_empty() {
+            return Ok(());
+        }
+        let cout_pad = self.panels * gemm::MR;
+        let grid = Grid::new(d, h, w, self.cin, cout_pad);
+        let (lanes, lp) = (grid.max_lanes(), grid.max_lp());
+        let shared = SharedOut::new(out);
+        pool::for_each_index(
+            threads,
+            n * grid.items_per_image(),
+            || Scratch {
+                v: vec![0.0; 64 * self.cin * lanes],
+                m: vec![0.0; 64 * cout_pad * lanes],
+                patch: vec![0.0; 16 * (2 * lp + 2)],
+                tmp: vec![0.0; 32 * lp],
+                q: vec![0.0; 16 * lp],
+            },
+            |s, item| {
+                let b = grid.block(item);
+                self.input_block(&grid, &b, x, s, avx);
+                let ts = b.rows * b.lp;
+                gemm::block(&self.u, self.cin, self.panels, &s.v, &mut s.m, ts, avx);
+                self.output_block(&grid, &b, s, &shared, avx);
+            },
+        );
+        Ok(())
+    }
+
+    /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
+    fn input_block(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+        let (d, h, w) = (g.d, g.h, g.w);
+        let (lp, ts) = (b.lp, b.rows * b.lp);
+        let pw = 2 * lp + 2;
+        // The patch's sample k is at x = 2·tx0 − 1 + k; the valid ones are 0 ≤ x < w.
+        let k0 = usize::from(b.tx0 == 0);
+        let k1 = pw.min(w + 1 - 2 * b.tx0);
+        for c in 0..self.cin {
+            let xc = &x[(b.ni * self.cin + c) * d * h * w..][..d * h * w];
+            for r in 0..b.rows {
+                let ty = b.ty0 + r;
+                for (i, row) in s.patch[..16 * pw].chunks_exact_mut(pw).enumerate() {
+                    let (z, y) = (
+                        (2 * b.tz + i / 4).wrapping_sub(1),
+                        (2 * ty + i % 4).wrapping_sub(1),
+                    );
+                    if z >= d || y >= h {
+                        row.fill(0.0);
+                        continue;
+                    }
+                    let src = &xc[(z * h + y) * w..][..w];
+                    row[..k0].fill(0.0);
+                    row[k0..k1].copy_from_slice(&src[2 * b.tx0 + k0 - 1..2 * b.tx0 + k1 - 1]);
+                    row[k1..].fill(0.0);
+                }
+                transform::input_zy(&mut s.patch, pw, avx);
+                for zy in 0..16 {
+                    let start = [0, 1, 2, 3].map(|px| ((zy * 4 + px) * self.cin + c) * ts + r * lp);
+                    let v = transform::rows4(&mut s.v, start, lp);
+                    transform::input_x(&s.patch[zy * pw..(zy + 1) * pw], v, lp, avx);
+                }
+            }
+        }
+    }
+
+    /// The output transform of every (output channel, tile row) of the block, into `out`.
+    fn output_block(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
+        let (d, h, w) = (g.d, g.h, g.w);
+        let (lp, ts) = (b.lp, b.rows * b.lp);
+        let pstride = self.panels * gemm::MR * ts;
+        let (x0, len) = (2 * b.tx0, (2 * b.len).min(w - 2 * b.tx0));
+        for o in 0..self.cout {
+            for r in 0..b.rows {
+                let m = &s.m[o * ts + r * lp..];
+                transform::output_zy(m, pstride, lp, &mut s.tmp, &mut s.q, avx);
+                for (oz, oy) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    let (z, y) = (2 * b.tz + oz, 2 * (b.ty0 + r) + oy);
+                    if z >= d || y >= h {
+                        continue;
+                    }
+                    let base = (oz * 2 + oy) * 4 * lp;
+                    let q = [0, 1, 2, 3].map(|px| &s.q[base + px * lp..base + (px + 1) * lp]);
+                    let at = (((b.ni * self.cout + o) * d + z) * h + y) * w + x0;
+                    // SAFETY: output voxels (o, z, y, x0 .. x0 + len) of batch item ni belong to
+                    // this block's tiles only; blocks partition the tiles, so no other window
+                    // overlaps, and the window dies before `run_with` returns.
+                    let dst = unsafe { out.slice(at, len) };
+                    transform::output_x(q, dst, self.bias[o], self.relu, avx);
+                }
+            }
+        }
+    }
+}
