@@ -1,0 +1,267 @@
+//! Criterion benchmark of [`WinogradConv3d`] (2 threads) against tract's own ONNX `Conv` on the
+//! same shape (a one-node model, weights and bias as initializers, `into_optimized()`, run on a
+//! 2-thread tract executor exactly as `runtime/src/tract/session.rs` does), at the 3-D
+//! convolutions of PSMNet and GANet (n = 1, 3×3×3, stride 1, pad 1).
+//!
+//! `cargo bench -p dafc-runtime --bench winograd` runs the network shapes and prints a summary:
+//! milliseconds, the ratio, and the *effective* GFLOP/s — the direct convolution's count,
+//! 2·27·cin·cout flops per output voxel, over the measured time (Winograd does 3.375× fewer
+//! multiplications, so it can exceed the FMA peak) — also as % of the machine's FMA peak
+//! (`DAFC_PEAK_GFLOPS`, default 47). `DAFC_WINO_BIG=1` adds the 32→32 96×128×256 volume.
+//! Without `--bench` (`cargo test --benches`) only a tiny smoke shape runs.
+//!
+//! Each shape also prints the largest difference between the two outputs (a sanity check on
+//! real sizes; the kernel's tests compare with an f64 oracle).
+
+use criterion::{Criterion, SamplingMode};
+use dafc_runtime::kernels::winograd::WinogradConv3d;
+use dafc_runtime::kernels::Threads;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tract_linalg::multithread::{multithread_tract_scope, Executor};
+use tract_onnx::pb;
+use tract_onnx::prelude::*;
+
+const THREADS: usize = 2;
+
+struct Shape {
+    name: &'static str,
+    cin: usize,
+    cout: usize,
+    d: usize,
+    h: usize,
+    w: usize,
+}
+
+/// A seeded xorshift generator, uniform in [-1, 1) scaled by `s`.
+struct Rng(u64);
+
+impl Rng {
+    fn vec(&mut self, n: usize, s: f32) -> Vec<f32> {
+        (0..n)
+            .map(|_| {
+                self.0 ^= self.0 << 13;
+                self.0 ^= self.0 >> 7;
+                self.0 ^= self.0 << 17;
+                ((self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0) * s
+            })
+            .collect()
+    }
+}
+
+fn ints(name: &str, v: &[i64]) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: pb::attribute_proto::AttributeType::Ints as i32,
+        ints: v.to_vec(),
+        ..Default::default()
+    }
+}
+
+fn initializer(name: &str, dims: &[usize], data: &[f32]) -> pb::TensorProto {
+    pb::TensorProto {
+        name: name.into(),
+        dims: dims.iter().map(|&d| d as i64).collect(),
+        data_type: pb::tensor_proto::DataType::Float as i32,
+        float_data: data.to_vec(),
+        ..Default::default()
+    }
+}
+
+/// tract's optimized plan of `Y = Conv(X, W, B)` with a concrete input shape.
+fn tract_conv(s: &Shape, wt: &[f32], b: &[f32]) -> TractResult<Arc<TypedRunnableModel>> {
+    let node = pb::NodeProto {
+        input: vec!["X".into(), "W".into(), "B".into()],
+        output: vec!["Y".into()],
+        name: "conv".into(),
+        op_type: "Conv".into(),
+        attribute: vec![
+            ints("kernel_shape", &[3, 3, 3]),
+            ints("pads", &[1; 6]),
+            ints("strides", &[1; 3]),
+            ints("dilations", &[1; 3]),
+        ],
+        ..Default::default()
+    };
+    let value = |name: &str, dims: &[usize]| {
+        use pb::tensor_shape_proto::{dimension::Value, Dimension};
+        let dim = dims
+            .iter()
+            .map(|&d| Dimension {
+                value: Some(Value::DimValue(d as i64)),
+                ..Default::default()
+            })
+            .collect();
+        pb::ValueInfoProto {
+            name: name.into(),
+            r#type: Some(pb::TypeProto {
+                value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
+                    elem_type: pb::tensor_proto::DataType::Float as i32,
+                    shape: Some(pb::TensorShapeProto { dim }),
+                })),
+                ..Default::default()
+            }),
+            ..Default::default()
+        }
+    };
+    let proto = pb::ModelProto {
+        ir_version: 8,
+        opset_import: vec![pb::OperatorSetIdProto {
+            domain: String::new(),
+            version: 17,
+        }],
+        graph: Some(pb::GraphProto {
+            name: "conv3d".into(),
+            node: vec![node],
+            initializer: vec![
+                initializer("W", &[s.cout, s.cin, 3, 3, 3], wt),
+                initializer("B", &[s.cout], b),
+            ],
+            input: vec![value("X", &[1, s.cin, s.d, s.h, s.w])],
+            output: vec![value("Y", &[1, s.cout, s.d, s.h, s.w])],
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    tract_onnx::onnx()
+        .model_for_proto_model(&proto)?
+        .into_optimized()?
+        .into_runnable()
+}
+
+fn executor() -> Executor {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(THREADS)
+        .build()
+        .map_or(Executor::SingleThread, |p| {
+            Executor::MultiThread(Arc::new(p))
+        })
+}
+
+static TIMES: Mutex<Vec<(String, f64)>> = Mutex::new(Vec::new());
+
+/// Benchmark `f` under criterion while recording each sample's time per iteration.
+fn measure(c: &mut Criterion, group: &str, id: &str, mut f: impl FnMut()) {
+    let key = format!("{group}/{id}");
+    let mut g = c.benchmark_group(group);
+    // Flat: the same (small) iteration count per sample; a GANet conv takes about a second.
+    g.sampling_mode(SamplingMode::Flat);
+    g.bench_function(id, |b| {
+        b.iter_custom(|iters| {
+            let t = Instant::now();
+            for _ in 0..iters {
+                f();
+            }
+            let el = t.elapsed();
+            TIMES
+                .lock()
+                .unwrap()
+                .push((key.clone(), el.as_secs_f64() / iters as f64));
+            el
+        })
+    });
+    g.finish();
+}
+
+fn median(key: &str) -> f64 {
+    let mut v: Vec<f64> = TIMES
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(k, _)| k == key)
+        .map(|(_, t)| *t)
+        .collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+fn main() {
+    let full_size = std::env::args().any(|a| a == "--bench");
+    let big = std::env::var("DAFC_WINO_BIG").is_ok_and(|v| v == "1");
+    let peak = std::env::var("DAFC_PEAK_GFLOPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(47.0f64);
+    let sh = |name, cin, cout, d, h, w| Shape {
+        name,
+        cin,
+        cout,
+        d,
+        h,
+        w,
+    };
+    let mut shapes = if full_size {
+        vec![
+            sh("psmnet_64to32_48x64x128", 64, 32, 48, 64, 128),
+            sh("psmnet_32to32_48x64x128", 32, 32, 48, 64, 128),
+            sh("psmnet_64to64_24x32x64", 64, 64, 24, 32, 64),
+            sh("psmnet_64to64_12x16x32", 64, 64, 12, 16, 32),
+            sh("ganet_32to32_65x96x176", 32, 32, 65, 96, 176),
+        ]
+    } else {
+        vec![sh("smoke_5to3_3x5x9", 5, 3, 3, 5, 9)]
+    };
+    if full_size && big {
+        shapes.push(sh("big_32to32_96x128x256", 32, 32, 96, 128, 256));
+    }
+    let mut c = Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(200))
+        .measurement_time(Duration::from_secs(3))
+        .configure_from_args();
+    let exec = executor();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut diffs = Vec::new();
+    for s in &shapes {
+        let vox = s.d * s.h * s.w;
+        let x = rng.vec(s.cin * vox, 1.0);
+        let wt = rng.vec(s.cout * s.cin * 27, 0.1);
+        let b = rng.vec(s.cout, 0.1);
+        let conv = WinogradConv3d::new(&wt, s.cout, s.cin, Some(&b), false).unwrap();
+        let xs = [1, s.cin, s.d, s.h, s.w];
+        let mut out = vec![0.0f32; s.cout * vox];
+        let plan = tract_conv(s, &wt, &b).expect("tract's Conv plan");
+        let input: TValue = tract_ndarray::Array::from_shape_vec(xs, x.clone())
+            .unwrap()
+            .into_tensor()
+            .into();
+        let run_tract = || {
+            multithread_tract_scope(exec.clone(), || plan.run(tvec![input.clone()])).unwrap()
+        };
+        // Sanity: the two agree on the real shape.
+        conv.run(xs, &x, &mut out, Threads(THREADS)).unwrap();
+        let y = run_tract();
+        let y = y[0].try_as_plain_ram().unwrap();
+        let y = y.as_slice::<f32>().unwrap();
+        let diff = y.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let peak_y = y.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        diffs.push((diff, peak_y));
+        measure(&mut c, s.name, "dafc_winograd_2t", || {
+            conv.run(xs, &x, &mut out, Threads(THREADS)).unwrap()
+        });
+        measure(&mut c, s.name, "tract_conv_2t", || {
+            std::hint::black_box(run_tract());
+        });
+    }
+    c.final_summary();
+    println!("\nFMA peak used for %: {peak:.0} GFLOP/s (DAFC_PEAK_GFLOPS); effective = 2·27·cin·cout flops per output / time");
+    println!("| shape (n=1) | dafc Winograd 2t (ms) | tract Conv 2t (ms) | tract / dafc | dafc eff. GFLOP/s | % of peak | tract GFLOP/s | max |dafc − tract| (max |y|) |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---|");
+    for (s, (diff, py)) in shapes.iter().zip(&diffs) {
+        let t = median(&format!("{}/dafc_winograd_2t", s.name));
+        let r = median(&format!("{}/tract_conv_2t", s.name));
+        let flops = 2.0 * 27.0 * (s.cin * s.cout * s.d * s.h * s.w) as f64;
+        println!(
+            "| {} | {:.1} | {:.1} | {:.2}x | {:.1} | {:.0}% | {:.1} | {:.1e} ({:.1}) |",
+            s.name,
+            t * 1e3,
+            r * 1e3,
+            r / t,
+            flops / t / 1e9,
+            100.0 * flops / t / 1e9 / peak,
+            flops / r / 1e9,
+            diff,
+            py
+        );
+    }
+}
