@@ -225,15 +225,18 @@ fn main() {
             .unwrap()
             .into_tensor()
             .into();
-        let run_tract = || {
-            multithread_tract_scope(exec.clone(), || plan.run(tvec![input.clone()])).unwrap()
-        };
+        let run_tract =
+            || multithread_tract_scope(exec.clone(), || plan.run(tvec![input.clone()])).unwrap();
         // Sanity: the two agree on the real shape.
         conv.run(xs, &x, &mut out, Threads(THREADS)).unwrap();
         let y = run_tract();
         let y = y[0].try_as_plain_ram().unwrap();
         let y = y.as_slice::<f32>().unwrap();
-        let diff = y.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let diff = y
+            .iter()
+            .zip(&out)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
         let peak_y = y.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         diffs.push((diff, peak_y));
         measure(&mut c, s.name, "dafc_winograd_2t", || {
