@@ -8,15 +8,17 @@
 //!   8 tiles;
 //! - `M` `[64][cout_pad][ts]`: the same lanes, so the output transform reads rows of tiles.
 //!
-//! The micro-kernel keeps MR × NV accumulators of 8 tiles (12 of the 16 ymm registers at 4 × 3):
+//! The micro-kernel keeps MR × NV accumulators of 8 tiles (12 of the 16 ymm registers at 6 × 2;
+//! 4 × 3 needs the same 12 plus 3 loads and made LLVM spill an accumulator in the inner loop):
 //! per input channel NV loads of V and MR broadcasts of U feed MR·NV FMAs. For one point the
 //! operands are small (V[p]: cin·ts floats, 8 KB at cin = 64, ts = 32; U[p]: cin·cout) and
 //! stay in L1 while every panel and tile group is computed.
 
-/// Output channels per micro-tile.
-pub(super) const MR: usize = 4;
-/// Vectors of 8 tiles per micro-tile (fewer in the last tile group of a block).
-const NV: usize = 3;
+/// Output channels per micro-tile (the packing's panel height; the last panel of a cout that is
+/// not a multiple runs a shorter kernel over the same layout).
+pub(super) const MR: usize = 6;
+/// Vectors of 8 tiles per micro-tile (1 in the last tile group of a block if ts % 16 == 8).
+const NV: usize = 2;
 /// Tiles per micro-tile.
 const NR: usize = 8 * NV;
 
@@ -35,11 +37,13 @@ pub(super) fn pack(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
     up
 }
 
-/// `m[p][o][0..ts] = Σ_c u[p][o][c] · v[p][c][0..ts]` for all 64 points and `panels·MR` rows
+/// `m[p][o][0..ts] = Σ_c u[p][o][c] · v[p][c][0..ts]` for all 64 points and cout rows
 /// (`ts` a multiple of 8).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn block(
     up: &[f32],
     cin: usize,
+    cout: usize,
     panels: usize,
     v: &[f32],
     m: &mut [f32],
@@ -53,31 +57,42 @@ pub(super) fn block(
         let (u, v, m) = (&up[p * usz..], &v[p * vsz..], &mut m[p * msz..]);
         for t in 0..panels {
             let u = &u[t * cin * MR..(t + 1) * cin * MR];
+            let rows = MR.min(cout - t * MR);
             for t0 in (0..ts).step_by(NR) {
                 let nr = NR.min(ts - t0);
                 let m = &mut m[t * MR * ts + t0..];
                 #[cfg(target_arch = "x86_64")]
                 if avx {
                     // SAFETY: AVX2+FMA present. Reads u[..cin·MR] and v[t0 + c·ts + (0..nr)] for
-                    // c < cin (t0 + nr ≤ ts), writes m[i·ts + (0..nr)] for i < MR (this panel's
-                    // rows): all inside the slices asserted above.
+                    // c < cin (t0 + nr ≤ ts), writes m[i·ts + (0..nr)] for i < rows ≤ MR (this
+                    // panel's rows): all inside the slices asserted above.
                     unsafe {
-                        match nr / 8 {
-                            3 => tile_avx2::<3>(u, &v[t0..], ts, cin, m),
-                            2 => tile_avx2::<2>(u, &v[t0..], ts, cin, m),
-                            _ => tile_avx2::<1>(u, &v[t0..], ts, cin, m),
+                        let v = &v[t0..];
+                        match (rows, nr) {
+                            (6, 16) => tile_avx2::<6, 2>(u, v, ts, cin, m),
+                            (6, _) => tile_avx2::<6, 1>(u, v, ts, cin, m),
+                            (5, 16) => tile_avx2::<5, 2>(u, v, ts, cin, m),
+                            (5, _) => tile_avx2::<5, 1>(u, v, ts, cin, m),
+                            (4, 16) => tile_avx2::<4, 2>(u, v, ts, cin, m),
+                            (4, _) => tile_avx2::<4, 1>(u, v, ts, cin, m),
+                            (3, 16) => tile_avx2::<3, 2>(u, v, ts, cin, m),
+                            (3, _) => tile_avx2::<3, 1>(u, v, ts, cin, m),
+                            (2, 16) => tile_avx2::<2, 2>(u, v, ts, cin, m),
+                            (2, _) => tile_avx2::<2, 1>(u, v, ts, cin, m),
+                            (_, 16) => tile_avx2::<1, 2>(u, v, ts, cin, m),
+                            (_, _) => tile_avx2::<1, 1>(u, v, ts, cin, m),
                         }
                     }
                     continue;
                 }
-                tile_scalar(u, &v[t0..], ts, cin, m, nr);
+                tile_scalar(u, &v[t0..], ts, cin, m, rows, nr);
             }
         }
     }
 }
 
 /// Portable MR × nr tile (separate mul and add: `mul_add` is a libm call on x86 without FMA).
-fn tile_scalar(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32], nr: usize) {
+fn tile_scalar(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32], rows: usize, nr: usize) {
     let mut acc = [[0.0f32; NR]; MR];
     for c in 0..cin {
         let vc = &v[c * ts..c * ts + nr];
@@ -88,17 +103,23 @@ fn tile_scalar(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32], nr: u
             }
         }
     }
-    for (i, a) in acc.iter().enumerate() {
+    for (i, a) in acc.iter().enumerate().take(rows) {
         m[i * ts..i * ts + nr].copy_from_slice(&a[..nr]);
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn tile_avx2<const NVEC: usize>(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32]) {
+unsafe fn tile_avx2<const ROWS: usize, const NVEC: usize>(
+    u: &[f32],
+    v: &[f32],
+    ts: usize,
+    cin: usize,
+    m: &mut [f32],
+) {
     use std::arch::x86_64::*;
     let (up, vp, mp) = (u.as_ptr(), v.as_ptr(), m.as_mut_ptr());
-    let mut acc = [[_mm256_setzero_ps(); NVEC]; MR];
+    let mut acc = [[_mm256_setzero_ps(); NVEC]; ROWS];
     for c in 0..cin {
         let mut x = [_mm256_setzero_ps(); NVEC];
         for (k, xk) in x.iter_mut().enumerate() {

@@ -7,9 +7,10 @@
 //! `rows` tile rows of one tile plane, each up to `chunk` tiles long along x — sized so that the
 //! block's transformed input V (64 points × cin × tiles) and products M (64 × cout × tiles) take
 //! about [`BLOCK_BYTES`]. Per block:
-//! 1. input transform ([`transform::input_zy`], [`transform::input_x`]): per input channel and
-//!    tile row, the 4×4×(2·tiles + 2) input patch is copied into a zero-padded scratch (unit
-//!    stride along w), transformed on z and y row by row, then on x, into `V[p][c][tile]`;
+//! 1. input transform ([`transform::input_z`], [`transform::input_y`], [`transform::input_x`]):
+//!    per input channel and tile row, the 4×4×(2·tiles + 2) input patch is transformed on z
+//!    while it is gathered (unit-stride rows along w) into a zero-padded scratch, then on y row
+//!    by row, then on x (deinterleaving even and odd samples), into `V[p][c][tile]`;
 //! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
 //! 3. output transform ([`transform::output_zy`], [`transform::output_x`]) with bias and ReLU,
 //!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
@@ -32,10 +33,12 @@ use dafc_ops::OpError;
 
 const OP: &str = "WinogradConv3d";
 
-/// Scratch for V and M of one block: L2-sized (512 KB on Zen 1) would make blocks of 16–32
-/// tiles at 64 channels; the GEMM's working set per point (V[p], U[p], M[p]) is what must stay
-/// in L1/L2, V and M as a whole are streamed once, so a larger block (fewer, longer rows) wins.
-const BLOCK_BYTES: usize = 1 << 20;
+/// Scratch for V and M of one block. Measured (one thread, 32→32 and 64→64 layers): the GEMM
+/// runs at ~42 GFLOP/s from 512 KB up, but the transforms get cheaper up to 2 MB and beyond,
+/// because a block's rows get longer (one tile row of 64–88 tiles instead of chunks of 8–32) and
+/// the per-row costs (16 patch rows, their zero edges, the calls) are amortised; V and M then
+/// live in L3 (8 MB) rather than L2, which the transforms stream through once.
+const BLOCK_BYTES: usize = 2 << 20;
 
 /// A 3×3×3, stride 1, pad 1 convolution with its weights transformed and packed once.
 #[derive(Debug, Clone)]
@@ -154,6 +157,8 @@ struct Scratch {
     v: Vec<f32>,
     m: Vec<f32>,
     patch: Vec<f32>,
+    /// a zero input row (z outside the volume)
+    zero: Vec<f32>,
     tmp: Vec<f32>,
     q: Vec<f32>,
 }
@@ -286,6 +291,7 @@ impl WinogradConv3d {
                 v: vec![0.0; 64 * self.cin * lanes],
                 m: vec![0.0; 64 * cout_pad * lanes],
                 patch: vec![0.0; 16 * (2 * lp + 2)],
+                zero: vec![0.0; 2 * lp + 2],
                 tmp: vec![0.0; 32 * lp],
                 q: vec![0.0; 16 * lp],
             },
@@ -293,7 +299,8 @@ impl WinogradConv3d {
                 let b = grid.block(item);
                 self.input_block(&grid, &b, x, s, avx);
                 let ts = b.rows * b.lp;
-                gemm::block(&self.u, self.cin, self.panels, &s.v, &mut s.m, ts, avx);
+                let (cin, cout, panels) = (self.cin, self.cout, self.panels);
+                gemm::block(&self.u, cin, cout, panels, &s.v, &mut s.m, ts, avx);
                 self.output_block(&grid, &b, s, &shared, avx);
             },
         );
@@ -312,21 +319,31 @@ impl WinogradConv3d {
             let xc = &x[(b.ni * self.cin + c) * d * h * w..][..d * h * w];
             for r in 0..b.rows {
                 let ty = b.ty0 + r;
-                for (i, row) in s.patch[..16 * pw].chunks_exact_mut(pw).enumerate() {
-                    let (z, y) = (
-                        (2 * b.tz + i / 4).wrapping_sub(1),
-                        (2 * ty + i % 4).wrapping_sub(1),
-                    );
-                    if z >= d || y >= h {
-                        row.fill(0.0);
+                // Patch row (pz·4 + iy) = Bᵀ along z of the four input rows (z, 2·ty − 1 + iy).
+                for iy in 0..4 {
+                    let y = (2 * ty + iy).wrapping_sub(1);
+                    let rows = [0, 1, 2, 3].map(|pz| (pz * 4 + iy) * pw);
+                    let dst = transform::rows4(&mut s.patch, rows, pw);
+                    if y >= h {
+                        dst.into_iter().for_each(|r| r.fill(0.0));
                         continue;
                     }
-                    let src = &xc[(z * h + y) * w..][..w];
-                    row[..k0].fill(0.0);
-                    row[k0..k1].copy_from_slice(&src[2 * b.tx0 + k0 - 1..2 * b.tx0 + k1 - 1]);
-                    row[k1..].fill(0.0);
+                    let src = [0, 1, 2, 3].map(|iz| {
+                        let z = (2 * b.tz + iz).wrapping_sub(1);
+                        if z < d {
+                            &xc[(z * h + y) * w + 2 * b.tx0 + k0 - 1..][..k1 - k0]
+                        } else {
+                            &s.zero[..k1 - k0]
+                        }
+                    });
+                    let dst = dst.map(|r| {
+                        r[..k0].fill(0.0);
+                        r[k1..].fill(0.0);
+                        &mut r[k0..k1]
+                    });
+                    transform::input_z(src, dst, avx);
                 }
-                transform::input_zy(&mut s.patch, pw, avx);
+                transform::input_y(&mut s.patch, pw, avx);
                 for zy in 0..16 {
                     let start = [0, 1, 2, 3].map(|px| ((zy * 4 + px) * self.cin + c) * ts + r * lp);
                     let v = transform::rows4(&mut s.v, start, lp);

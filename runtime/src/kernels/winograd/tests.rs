@@ -249,7 +249,7 @@ fn multi_block_grid_against_oracle() {
     let mut worst = 0.0f64;
     for (s, cout) in [
         ([1, 32, 3, 5, 300], 32),  // tw 150 > block width: x chunks
-        ([1, 8, 4, 40, 24], 8),    // short rows: several tile rows per block
+        ([1, 8, 4, 80, 24], 8),    // short rows: several tile rows per block
         ([2, 17, 3, 33, 101], 19), // both, odd everything
     ] {
         worst = worst.max(check_case(&Case::new(&mut rng, s, cout, true, true)));

@@ -64,37 +64,63 @@ fn bt_rows(r: [&mut [f32]; 4]) {
     }
 }
 
-/// The z and y steps of the input transform, in place on a patch of 16 rows `(iz·4 + iy)` of
-/// `pw` samples each: afterwards row `(pz·4 + py)` holds `Bᵀ` applied on both axes.
+/// The z step of the input transform, fused with the gather: `dst[pz][k] = Bᵀ(src[·][k])`
+/// element-wise, `src` being the four input rows along z (a zero row outside the volume).
 #[inline(always)]
-fn input_zy_generic(patch: &mut [f32], pw: usize) {
-    for iy in 0..4 {
-        bt_rows(rows4(
-            patch,
-            [iy, 4 + iy, 8 + iy, 12 + iy].map(|r| r * pw),
-            pw,
-        ));
-    }
-    for pz in 0..4 {
-        bt_rows(rows4(patch, [0, 1, 2, 3].map(|r| (pz * 4 + r) * pw), pw));
+fn input_z_generic(src: [&[f32]; 4], dst: [&mut [f32]; 4]) {
+    let [r0, r1, r2, r3] = dst;
+    let n = r0.len();
+    let (r1, r2, r3) = (&mut r1[..n], &mut r2[..n], &mut r3[..n]);
+    let [s0, s1, s2, s3] = src.map(|s| &s[..n]);
+    for k in 0..n {
+        let (d0, d1, d2, d3) = (s0[k], s1[k], s2[k], s3[k]);
+        r0[k] = d0 - d2;
+        r1[k] = d1 + d2;
+        r2[k] = d2 - d1;
+        r3[k] = d1 - d3;
     }
 }
 
-pub(super) fn input_zy(patch: &mut [f32], pw: usize, avx: bool) {
+pub(super) fn input_z(src: [&[f32]; 4], dst: [&mut [f32]; 4], avx: bool) {
     #[cfg(target_arch = "x86_64")]
     if avx {
         // SAFETY: AVX2+FMA were detected by the caller; the body is safe code.
-        unsafe { input_zy_avx2(patch, pw) };
+        unsafe { input_z_avx2(src, dst) };
         return;
     }
-    input_zy_generic(patch, pw);
+    input_z_generic(src, dst);
 }
 
 /// The same safe code, compiled with 8-wide vectors.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn input_zy_avx2(patch: &mut [f32], pw: usize) {
-    input_zy_generic(patch, pw);
+unsafe fn input_z_avx2(src: [&[f32]; 4], dst: [&mut [f32]; 4]) {
+    input_z_generic(src, dst);
+}
+
+/// The y step of the input transform, in place on a patch of 16 rows `(pz·4 + iy)` of `pw`
+/// samples: afterwards row `(pz·4 + py)` holds `Bᵀ` applied on z and y.
+#[inline(always)]
+fn input_y_generic(patch: &mut [f32], pw: usize) {
+    for pz in 0..4 {
+        bt_rows(rows4(patch, [0, 1, 2, 3].map(|r| (pz * 4 + r) * pw), pw));
+    }
+}
+
+pub(super) fn input_y(patch: &mut [f32], pw: usize, avx: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: AVX2+FMA were detected by the caller; the body is safe code.
+        unsafe { input_y_avx2(patch, pw) };
+        return;
+    }
+    input_y_generic(patch, pw);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn input_y_avx2(patch: &mut [f32], pw: usize) {
+    input_y_generic(patch, pw);
 }
 
 /// The x step of the input transform for one row `s` (`2·lp + 2` samples, sample 0 at the x
