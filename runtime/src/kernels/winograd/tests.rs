@@ -247,17 +247,24 @@ fn channel_counts_against_oracle() {
 fn multi_block_grid_against_oracle() {
     let mut rng = Lcg(3);
     let mut worst = 0.0f64;
-    for (s, cout) in [
-        ([1, 32, 3, 5, 300], 32),  // tw 150 > block width: x chunks
-        ([1, 8, 4, 80, 24], 8),    // short rows: several tile rows per block
-        ([2, 17, 3, 33, 101], 19), // both, odd everything
+    for (s, cout, chunks, rows) in [
+        ([1, 32, 3, 5, 400], 32, true, false), // tw 200 > block width: x chunks
+        ([1, 8, 4, 80, 24], 8, false, true),   // short rows: several tile rows per block
+        ([2, 17, 3, 33, 101], 19, false, true), // odd everything
     ] {
         worst = worst.max(check_case(&Case::new(&mut rng, s, cout, true, true)));
-        let g = super::Grid::new(s[2], s[3], s[4], s[1], cout.next_multiple_of(4));
+        let g = super::Grid::new(
+            s[2],
+            s[3],
+            s[4],
+            s[1],
+            cout.next_multiple_of(super::gemm::MR),
+        );
         assert!(
             g.chunks * g.groups > 1,
             "{s:?} should make several blocks per plane"
         );
+        assert_eq!((g.chunks > 1, g.rows > 1), (chunks, rows), "{s:?}: {g:?}");
     }
     eprintln!("multi-block: worst error {worst:.3}·tol");
 }
