@@ -25,6 +25,7 @@
 
 pub mod ccv;
 pub mod corr1d;
+pub mod deconv;
 pub mod dfn;
 mod distance;
 pub mod lga;
