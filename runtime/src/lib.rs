@@ -9,11 +9,13 @@ pub mod kernels;
 #[cfg(feature = "ort")]
 pub mod ort;
 pub mod profile;
+pub mod rewrite;
 pub mod session;
 pub mod tract;
 
 pub use kernels::{run, run_into, Threads};
 pub use profile::{OpTime, Profile};
+pub use rewrite::RewriteReport;
 pub use session::{Backend, IoInfo, NamedTensor, Session, SessionOptions};
 /// The ndarray version that tract and ort use (for [`Session::run_arrays`]).
 pub use tract_onnx::prelude::tract_ndarray as ndarray;

@@ -12,6 +12,7 @@
 
 use crate::kernels::Threads;
 use crate::profile::Profile;
+use crate::rewrite::RewriteReport;
 use crate::tract::session::TractBackend;
 use anyhow::{anyhow, bail, Context, Result};
 use dafc_ops::shape::fmt_shape;
@@ -44,7 +45,7 @@ pub enum Backend {
 }
 
 /// How to load a model.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SessionOptions {
     pub backend: Backend,
     /// Threads for our kernels (and onnxruntime's intra-op pool).
@@ -52,6 +53,21 @@ pub struct SessionOptions {
     /// Prepare [`Session::run_profiled`] (onnxruntime must turn its profiler on at load; tract
     /// needs nothing).
     pub profile: bool,
+    /// Apply dafc's load-time rewrites ([`crate::rewrite`]: 3×3×3 convolutions on the Winograd
+    /// kernel, 3-D transposed convolutions on the polyphase kernel; on by default). Ignored for
+    /// [`Backend::OrtFunctionBodies`], which runs stock onnxruntime.
+    pub rewrite: bool,
+}
+
+impl Default for SessionOptions {
+    fn default() -> Self {
+        SessionOptions {
+            backend: Backend::default(),
+            threads: Threads::default(),
+            profile: false,
+            rewrite: true,
+        }
+    }
 }
 
 enum Inner {
@@ -79,7 +95,12 @@ impl Session {
     /// Load a model from memory; `label` names it in errors (a file name, say).
     pub fn from_bytes(bytes: &[u8], label: &str, options: SessionOptions) -> Result<Session> {
         let inner = match options.backend {
-            Backend::Tract => Inner::Tract(TractBackend::new(label, bytes, options.threads)?),
+            Backend::Tract => Inner::Tract(TractBackend::new(
+                label,
+                bytes,
+                options.threads,
+                options.rewrite,
+            )?),
             #[cfg(feature = "ort")]
             Backend::Ort | Backend::OrtFunctionBodies => {
                 Inner::Ort(crate::ort::session::OrtBackend::new(
@@ -88,6 +109,7 @@ impl Session {
                     options.threads,
                     options.backend == Backend::Ort,
                     options.profile,
+                    options.rewrite && options.backend == Backend::Ort,
                 )?)
             }
             #[cfg(not(feature = "ort"))]
@@ -104,6 +126,15 @@ impl Session {
 
     pub fn backend(&self) -> Backend {
         self.backend
+    }
+
+    /// What dafc's load-time rewrites changed in the model ([`crate::rewrite`]).
+    pub fn rewrites(&self) -> RewriteReport {
+        match &self.inner {
+            Inner::Tract(b) => b.rewrites,
+            #[cfg(feature = "ort")]
+            Inner::Ort(b) => b.rewrites,
+        }
     }
 
     /// The model's inputs, in graph order.

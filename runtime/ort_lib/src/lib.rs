@@ -7,7 +7,9 @@
 //!
 //! The host calls [`RegisterCustomOps`] with its `OrtApiBase`. We take the host's `OrtApi`
 //! (version [`ort_sys::ORT_API_VERSION`], i.e. onnxruntime >= 1.31), give it to `ort`, and add
-//! one process-wide, never-freed `ai.dafstereo` domain to the session options. No panic may
+//! two process-wide, never-freed domains to the session options: `ai.dafstereo` (the seven
+//! ops) and `ai.dafstereo.runtime` (`WinogradConv3d`, `ConvTranspose3d`: in models written by
+//! `dafc optimize`). No panic may
 //! cross this C boundary: everything runs under `catch_unwind`, and failures become an ORT
 //! error status with the message.
 
@@ -29,6 +31,8 @@ unsafe impl Send for Leaked {}
 unsafe impl Sync for Leaked {}
 
 static DOMAIN: OnceLock<Result<Leaked, String>> = OnceLock::new();
+/// `ai.dafstereo.runtime` (the rewrites' ops), for models written by `dafc optimize`.
+static RUNTIME_DOMAIN: OnceLock<Result<Leaked, String>> = OnceLock::new();
 
 /// The entry point `SessionOptions.register_custom_ops_library` looks up.
 ///
@@ -69,13 +73,25 @@ unsafe fn register(options: *mut OrtSessionOptions, api_base: *const OrtApiBase)
             .map(Leaked)
             .map_err(|e| e.to_string())
     });
-    match domain {
-        Ok(Leaked(d)) => unsafe { ok(((*api).AddCustomOpDomain)(options, d.ptr().cast_mut())) },
-        Err(e) => unsafe {
-            fail(
-                api_base,
-                &format!("libdafc_ort: creating the ai.dafstereo domain: {e}"),
-            )
-        },
+    let runtime_domain = RUNTIME_DOMAIN.get_or_init(|| {
+        dafc_runtime::ort::runtime_domain(dafc_runtime::Threads::default())
+            .map(Leaked)
+            .map_err(|e| e.to_string())
+    });
+    for (name, domain) in [
+        ("ai.dafstereo", domain),
+        (dafc_runtime::rewrite::RUNTIME_DOMAIN, runtime_domain),
+    ] {
+        let status = match domain {
+            Ok(Leaked(d)) => unsafe { ((*api).AddCustomOpDomain)(options, d.ptr().cast_mut()) },
+            Err(e) => {
+                let msg = format!("libdafc_ort: creating the {name} domain: {e}");
+                return unsafe { fail(api_base, &msg) };
+            }
+        };
+        if !status.0.is_null() {
+            return ok(status);
+        }
     }
+    std::ptr::null_mut()
 }

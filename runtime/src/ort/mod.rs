@@ -3,6 +3,8 @@
 //!
 //! - [`operator_domain`]: the `ai.dafstereo` domain for `SessionBuilder::with_operators`; also
 //!   what `libdafc_ort.so` registers from `RegisterCustomOps`.
+//! - [`runtime_domain`]: `ai.dafstereo.runtime`, the ops dafc's load-time rewrites create
+//!   ([`crate::rewrite`]).
 //! - [`environment`] / [`dylib_path`]: the ORT library from `ORT_DYLIB_PATH` or
 //!   `.venv/ort_dylib_path`; a missing library is an error, not a panic.
 
@@ -11,6 +13,7 @@ mod env;
 mod guard;
 mod kernel;
 mod operator;
+mod runtime_op;
 pub(crate) mod session;
 
 pub use attrs::KernelAttrs;
@@ -18,3 +21,4 @@ pub use env::{dylib_path, environment};
 pub use guard::guarded;
 pub use kernel::DafOrtKernel;
 pub use operator::{operator_domain, DafOrtOp};
+pub use runtime_op::{runtime_domain, RuntimeOrtOp};

@@ -1,9 +1,10 @@
 //! The onnxruntime backend of [`crate::Session`]: our operators registered with
 //! `with_operators`, the library loaded through [`super::environment`].
 
-use super::{environment, operator_domain};
+use super::{environment, operator_domain, runtime_domain};
 use crate::kernels::Threads;
 use crate::profile::{parse_ort_trace, Profile};
+use crate::rewrite::RewriteReport;
 use crate::session::{IoInfo, NamedTensor};
 use anyhow::{anyhow, bail, Result};
 use dafc_ops::Dim;
@@ -56,6 +57,8 @@ pub struct OrtBackend {
     profiling: bool,
     pub inputs: Vec<IoInfo>,
     pub outputs: Vec<IoInfo>,
+    /// What the load-time rewrites changed.
+    pub rewrites: RewriteReport,
 }
 
 fn io(outlets: &[Outlet]) -> Vec<IoInfo> {
@@ -98,14 +101,22 @@ impl OrtBackend {
     /// `with_dafc_ops = false` loads the model on stock onnxruntime: custom nodes then run
     /// their function bodies (used by `dafc check`).
     /// `profile` turns onnxruntime's profiler on for [`Self::run_profiled`].
+    /// `rewrite` applies [`crate::rewrite::rewrite`] first (needs `with_dafc_ops`).
     pub fn new(
         label: &str,
         bytes: &[u8],
         threads: Threads,
         with_dafc_ops: bool,
         profile: bool,
+        rewrite: bool,
     ) -> Result<Self> {
         let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
+        let (rewritten, rewrites) = if rewrite && with_dafc_ops {
+            crate::rewrite::rewrite_bytes(label, bytes)?
+        } else {
+            (None, RewriteReport::default())
+        };
+        let bytes = rewritten.as_deref().unwrap_or(bytes);
         let build = || -> ort::Result<Session> {
             let mut b = Session::builder(&env)?.with_intra_threads(threads.0.max(1))?;
             if profile {
@@ -113,6 +124,9 @@ impl OrtBackend {
             }
             if with_dafc_ops {
                 b = b.with_operators(operator_domain(threads)?)?;
+                // Registered with ours (also when unused) so that the first session to register
+                // a dafc domain registers both, under `first_registration_serialised`.
+                b = b.with_operators(runtime_domain(threads)?)?;
             }
             b.commit_from_memory(bytes)
         };
@@ -126,6 +140,7 @@ impl OrtBackend {
             profiling: profile,
             inputs,
             outputs,
+            rewrites,
         })
     }
 

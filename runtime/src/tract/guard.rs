@@ -12,6 +12,7 @@
 //! as it does anywhere in Rust.
 
 use super::onnx_with_dafc_ops;
+use crate::rewrite::RewriteReport;
 use anyhow::{anyhow, Result};
 use std::cell::{Cell, RefCell};
 use std::panic::{self, AssertUnwindSafe};
@@ -83,6 +84,30 @@ pub fn read_model(label: &str, bytes: &[u8]) -> Result<tract_onnx::prelude::Infe
             .with_ignore_output_shapes(true)
             .model_for_read(&mut &*bytes)
             .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))
+    })
+}
+
+/// [`read_model`] after dafc's load-time rewrites ([`crate::rewrite`]) when `rewrite` is set;
+/// also returns what they changed.
+pub fn read_model_rewritten(
+    label: &str,
+    bytes: &[u8],
+    rewrite: bool,
+) -> Result<(tract_onnx::prelude::InferenceModel, RewriteReport)> {
+    use tract_onnx::prelude::Framework;
+    if !rewrite {
+        return Ok((read_model(label, bytes)?, RewriteReport::default()));
+    }
+    catch_tract(label, "loading it", || {
+        let onnx = onnx_with_dafc_ops().with_ignore_output_shapes(true);
+        let mut proto = onnx
+            .proto_model_for_read(&mut &*bytes)
+            .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
+        let report = crate::rewrite::rewrite(&mut proto);
+        let model = onnx
+            .model_for_proto_model(&proto)
+            .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
+        Ok((model, report))
     })
 }
 

@@ -13,22 +13,27 @@ mod guard;
 mod op;
 mod register;
 mod rules;
+mod runtime_op;
 pub(crate) mod session;
 
 pub use attrs::NodeAttrs;
 pub use dim::TractDim;
-pub use guard::read_model;
+pub use guard::{read_model, read_model_rewritten};
 pub use op::DafTractOp;
 pub use register::{onnx_with_dafc_ops, register};
+pub use runtime_op::RuntimeTractOp;
 
 use crate::kernels::Threads;
 use tract_onnx::prelude::TypedModel;
 
-/// Set the thread budget of every dafc node in `model`. Returns how many nodes were set.
+/// Set the thread budget of every dafc node (our ops and those of the load-time rewrites) in `model`. Returns how many nodes were set.
 pub fn set_threads(model: &mut TypedModel, threads: Threads) -> usize {
     let mut n = 0;
     for node in model.nodes_mut() {
         if let Some(op) = node.op_as_mut::<DafTractOp>() {
+            op.threads = threads;
+            n += 1;
+        } else if let Some(op) = node.op_as_mut::<RuntimeTractOp>() {
             op.threads = threads;
             n += 1;
         }

@@ -10,13 +10,18 @@ use tract_onnx::pb::NodeProto;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::internal::*;
 
-/// Register every `ai.dafstereo` op in `onnx`'s op register.
+/// Register every `ai.dafstereo` op (and those of `ai.dafstereo.runtime`) in `onnx`'s
+/// op register.
 ///
 /// tract keys the register by `op_type` alone; our names are unique (spec Part 1), and the
 /// builder refuses a node of another domain rather than silently running our kernel on it.
 pub fn register(onnx: &mut tract_onnx::Onnx) {
     for schema in dafc_ops::schemas() {
         onnx.op_register.insert(schema.op_type, build);
+    }
+    // The runtime-internal ops that `crate::rewrite` creates at load.
+    for op_type in crate::rewrite::ops::OP_TYPES {
+        onnx.op_register.insert(op_type, super::runtime_op::build);
     }
 }
 

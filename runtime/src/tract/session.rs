@@ -4,10 +4,11 @@
 //! symbolic dims gets a plan per set of concrete input shapes, built at the first run with those
 //! shapes by fixing the input facts from the actual inputs.
 
-use super::guard::{catch_tract, read_model};
+use super::guard::{catch_tract, read_model_rewritten};
 use super::set_threads;
 use crate::kernels::Threads;
 use crate::profile::{Profile, Totals};
+use crate::rewrite::RewriteReport;
 use crate::session::{IoInfo, NamedTensor};
 use anyhow::{anyhow, Context, Result};
 use dafc_ops::{Dim, DimLike};
@@ -47,6 +48,8 @@ pub struct TractBackend {
     by_shape: HashMap<Vec<Vec<usize>>, Plan>,
     pub inputs: Vec<IoInfo>,
     pub outputs: Vec<IoInfo>,
+    /// What the load-time rewrites changed.
+    pub rewrites: RewriteReport,
 }
 
 fn dims_of(fact: &InferenceFact) -> Option<Vec<Dim>> {
@@ -74,8 +77,8 @@ fn optimize(model: InferenceModel, threads: Threads) -> TractResult<Plan> {
 }
 
 impl TractBackend {
-    pub fn new(label: &str, bytes: &[u8], threads: Threads) -> Result<Self> {
-        let model = read_model(label, bytes)?;
+    pub fn new(label: &str, bytes: &[u8], threads: Threads, rewrite: bool) -> Result<Self> {
+        let (model, rewrites) = read_model_rewritten(label, bytes, rewrite)?;
         let io = |outlets: &[OutletId]| -> Result<Vec<IoInfo>> {
             outlets
                 .iter()
@@ -118,6 +121,7 @@ impl TractBackend {
             by_shape: HashMap::new(),
             inputs,
             outputs,
+            rewrites,
         })
     }
 

@@ -1,0 +1,41 @@
+//! The Winograd rule: which `Conv` nodes become `WinogradConv3d`.
+
+use super::{conv_like, Replacement, WINOGRAD_CONV3D};
+use std::collections::HashMap;
+use tract_onnx::pb::attribute_proto::AttributeType;
+use tract_onnx::pb::{AttributeProto, NodeProto};
+
+/// A 3×3×3, stride 1, pad 1, dilation 1, one-group convolution with constant weights: the
+/// Winograd kernel computes it exactly up to rounding.
+pub(super) fn winograd(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option<Replacement> {
+    if n.op_type != "Conv" {
+        return None;
+    }
+    let w = conv_like(n, weights)?;
+    if w[2..] != [3, 3, 3] {
+        return None;
+    }
+    let ints =
+        |a: &AttributeProto, want: &[i64]| a.r#type() == AttributeType::Ints && a.ints == want;
+    let understood = n.attribute.iter().all(|a| match a.name.as_str() {
+        "kernel_shape" => ints(a, &[3, 3, 3]),
+        "strides" | "dilations" => ints(a, &[1, 1, 1]),
+        "pads" => ints(a, &[1, 1, 1, 1, 1, 1]),
+        "group" => a.r#type() == AttributeType::Int && a.i == 1,
+        // SAME_* with an odd kernel at stride 1 is padding 1 on both sides.
+        "auto_pad" => {
+            a.r#type() == AttributeType::String
+                && matches!(a.s.as_slice(), b"NOTSET" | b"SAME_UPPER" | b"SAME_LOWER")
+        }
+        _ => false,
+    });
+    // ONNX's default padding is 0: without `pads` the convolution qualifies only under SAME_*.
+    let padded = n
+        .attribute
+        .iter()
+        .any(|a| a.name == "pads" || (a.name == "auto_pad" && a.s.as_slice() != b"NOTSET"));
+    (understood && padded).then(|| Replacement {
+        op_type: WINOGRAD_CONV3D,
+        attributes: vec![],
+    })
+}

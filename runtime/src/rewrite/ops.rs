@@ -1,0 +1,208 @@
+//! The ops of [`super::RUNTIME_DOMAIN`], independent of any runtime: attributes, output shape,
+//! evaluation through [`crate::kernels`]. The tract and onnxruntime adapters wrap this.
+
+use super::{CONV_TRANSPOSE3D, WINOGRAD_CONV3D};
+use crate::kernels::deconv::{Axis, ConvTranspose3d};
+use crate::kernels::winograd::WinogradConv3d;
+use crate::kernels::Threads;
+use dafc_ops::OpError;
+
+/// Where a node's attributes come from (an ONNX node, onnxruntime's kernel info).
+pub trait AttrLookup {
+    fn int(&self, name: &str) -> Option<i64>;
+    fn ints(&self, name: &str) -> Option<Vec<i64>>;
+}
+
+/// One parsed node of the runtime domain.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub enum RuntimeOp {
+    WinogradConv3d {
+        relu: bool,
+    },
+    ConvTranspose3d {
+        strides: [usize; 3],
+        /// begin z, y, x then end z, y, x (ONNX order)
+        pads: [usize; 6],
+        output_padding: [usize; 3],
+        relu: bool,
+    },
+}
+
+/// The op types of the domain.
+pub const OP_TYPES: [&str; 2] = [WINOGRAD_CONV3D, CONV_TRANSPOSE3D];
+
+fn non_negative<const N: usize>(
+    op: &str,
+    name: &str,
+    v: Option<Vec<i64>>,
+    default: [usize; N],
+    min: usize,
+) -> Result<[usize; N], String> {
+    let Some(v) = v else {
+        return Ok(default);
+    };
+    let ok = v.len() == N && v.iter().all(|&x| x >= min as i64);
+    if !ok {
+        return Err(format!(
+            "{op}: attribute {name} must be {N} integers ≥ {min}, found {v:?}"
+        ));
+    }
+    let mut a = [0; N];
+    for (d, s) in a.iter_mut().zip(v) {
+        *d = s as usize;
+    }
+    Ok(a)
+}
+
+impl RuntimeOp {
+    pub fn parse(op_type: &str, attrs: &dyn AttrLookup) -> Result<RuntimeOp, String> {
+        let relu = match attrs.int("relu") {
+            None | Some(0) => false,
+            Some(1) => true,
+            Some(v) => {
+                return Err(format!(
+                    "{op_type}: attribute relu must be 0 or 1, found {v}"
+                ))
+            }
+        };
+        match op_type {
+            WINOGRAD_CONV3D => Ok(RuntimeOp::WinogradConv3d { relu }),
+            CONV_TRANSPOSE3D => {
+                let op = CONV_TRANSPOSE3D;
+                let strides = non_negative(op, "strides", attrs.ints("strides"), [1; 3], 1)?;
+                let pads = non_negative(op, "pads", attrs.ints("pads"), [0; 6], 0)?;
+                let output_padding = non_negative(
+                    op,
+                    "output_padding",
+                    attrs.ints("output_padding"),
+                    [0; 3],
+                    0,
+                )?;
+                if output_padding.iter().zip(&strides).any(|(p, s)| p >= s) {
+                    return Err(format!(
+                        "{op}: attribute output_padding {output_padding:?} must be below strides {strides:?}"
+                    ));
+                }
+                Ok(RuntimeOp::ConvTranspose3d {
+                    strides,
+                    pads,
+                    output_padding,
+                    relu,
+                })
+            }
+            other => Err(format!(
+                "unknown op type '{other}' in domain {} (known: {})",
+                super::RUNTIME_DOMAIN,
+                OP_TYPES.join(", ")
+            )),
+        }
+    }
+
+    pub fn op_type(&self) -> &'static str {
+        match self {
+            RuntimeOp::WinogradConv3d { .. } => WINOGRAD_CONV3D,
+            RuntimeOp::ConvTranspose3d { .. } => CONV_TRANSPOSE3D,
+        }
+    }
+
+    pub fn relu(&self) -> bool {
+        match self {
+            RuntimeOp::WinogradConv3d { relu } | RuntimeOp::ConvTranspose3d { relu, .. } => *relu,
+        }
+    }
+
+    /// The geometry of a transposed convolution with kernel `k` (None for the Winograd op).
+    pub fn axes(&self, k: &[usize]) -> Option<[Axis; 3]> {
+        let RuntimeOp::ConvTranspose3d {
+            strides,
+            pads,
+            output_padding,
+            ..
+        } = self
+        else {
+            return None;
+        };
+        Some(std::array::from_fn(|i| Axis {
+            kernel: k[i],
+            stride: strides[i],
+            pad_begin: pads[i],
+            pad_end: pads[3 + i],
+            output_padding: output_padding[i],
+        }))
+    }
+
+    /// The weight's required shape, as text for errors.
+    fn weight_rule(&self, cin: usize) -> String {
+        match self {
+            RuntimeOp::WinogradConv3d { .. } => format!("[cout, {cin}, 3, 3, 3]"),
+            RuntimeOp::ConvTranspose3d { .. } => format!("[{cin}, cout, kd, kh, kw]"),
+        }
+    }
+
+    /// Check `X` and `W` and give the output shape.
+    pub fn output_shape(&self, x: &[usize], w: &[usize]) -> Result<[usize; 5], OpError> {
+        let op = self.op_type();
+        let input = |input: &'static str, problem: String| OpError::Input { op, input, problem };
+        let x: [usize; 5] = x
+            .try_into()
+            .map_err(|_| input("X", format!("must have rank 5, found {x:?}")))?;
+        let bad_w = || {
+            input(
+                "W",
+                format!("must be {}, found {w:?}", self.weight_rule(x[1])),
+            )
+        };
+        if w.len() != 5 {
+            return Err(bad_w());
+        }
+        match self {
+            RuntimeOp::WinogradConv3d { .. } => {
+                if w[1] != x[1] || w[2..] != [3, 3, 3] {
+                    return Err(bad_w());
+                }
+                Ok([x[0], w[0], x[2], x[3], x[4]])
+            }
+            RuntimeOp::ConvTranspose3d { .. } => {
+                if w[0] != x[1] {
+                    return Err(bad_w());
+                }
+                let axes = self.axes(&w[2..]).expect("a transposed convolution");
+                let mut o = [x[0], w[1], 0, 0, 0];
+                for i in 0..3 {
+                    o[2 + i] = axes[i].output_len(x[2 + i]).ok_or_else(|| {
+                        input(
+                            "X",
+                            format!("spatial size {:?} gives an empty output", &x[2..]),
+                        )
+                    })?;
+                }
+                Ok(o)
+            }
+        }
+    }
+
+    /// Evaluate into `out` (of [`Self::output_shape`]'s size).
+    pub fn run(
+        &self,
+        x: (&[usize], &[f32]),
+        w: (&[usize], &[f32]),
+        bias: Option<&[f32]>,
+        out: &mut [f32],
+        threads: Threads,
+    ) -> Result<(), OpError> {
+        self.output_shape(x.0, w.0)?;
+        let xs: [usize; 5] = x.0.try_into().expect("checked by output_shape");
+        match self {
+            RuntimeOp::WinogradConv3d { relu } => {
+                // The weight transform is ~0.1% of a convolution's work: done per run, so the
+                // op stays a pure function of its inputs.
+                WinogradConv3d::new(w.1, w.0[0], w.0[1], bias, *relu)?.run(xs, x.1, out, threads)
+            }
+            RuntimeOp::ConvTranspose3d { relu, .. } => {
+                let axes = self.axes(&w.0[2..]).expect("a transposed convolution");
+                ConvTranspose3d::new(w.1, w.0[0], w.0[1], axes, bias, *relu)?
+                    .run(xs, x.1, out, threads)
+            }
+        }
+    }
+}

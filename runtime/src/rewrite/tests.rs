@@ -1,0 +1,259 @@
+//! The rewrite rules on small hand-made graphs.
+
+use super::*;
+use tract_onnx::pb::{TensorProto, ValueInfoProto};
+
+fn ints(name: &str, v: &[i64]) -> AttributeProto {
+    AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Ints as i32,
+        ints: v.to_vec(),
+        ..Default::default()
+    }
+}
+
+fn node(op: &str, ins: &[&str], out: &str, attrs: Vec<AttributeProto>) -> NodeProto {
+    NodeProto {
+        op_type: op.into(),
+        name: out.into(),
+        input: ins.iter().map(|s| s.to_string()).collect(),
+        output: vec![out.into()],
+        attribute: attrs,
+        ..Default::default()
+    }
+}
+
+fn conv(x: &str, w: &str, out: &str, stride: i64, pad: i64) -> NodeProto {
+    node(
+        "Conv",
+        &[x, w],
+        out,
+        vec![
+            ints("kernel_shape", &[3, 3, 3]),
+            ints("strides", &[stride; 3]),
+            ints("pads", &[pad; 6]),
+            ints("dilations", &[1, 1, 1]),
+        ],
+    )
+}
+
+fn weight(name: &str, dims: &[i64]) -> TensorProto {
+    TensorProto {
+        name: name.into(),
+        dims: dims.to_vec(),
+        data_type: 1,
+        ..Default::default()
+    }
+}
+
+fn model(nodes: Vec<NodeProto>, inits: Vec<TensorProto>, outputs: &[&str]) -> ModelProto {
+    ModelProto {
+        graph: Some(GraphProto {
+            node: nodes,
+            initializer: inits,
+            output: outputs
+                .iter()
+                .map(|o| ValueInfoProto {
+                    name: o.to_string(),
+                    ..Default::default()
+                })
+                .collect(),
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+fn ops(m: &ModelProto) -> Vec<(String, String, i64)> {
+    m.graph
+        .as_ref()
+        .unwrap()
+        .node
+        .iter()
+        .map(|n| {
+            let relu = n
+                .attribute
+                .iter()
+                .find(|a| a.name == "relu")
+                .map_or(-1, |a| a.i);
+            (n.op_type.clone(), n.output[0].clone(), relu)
+        })
+        .collect()
+}
+
+#[test]
+fn rewrites_eligible_convs_and_fuses_a_sole_relu() {
+    let mut m = model(
+        vec![
+            conv("x", "w", "c1", 1, 1),
+            node("Relu", &["c1"], "r1", vec![]),
+            conv("r1", "w", "c2", 1, 1),
+            node("Relu", &["c2"], "r2", vec![]),
+            node("Add", &["c2", "r2"], "y", vec![]),
+        ],
+        vec![weight("w", &[4, 4, 3, 3, 3])],
+        &["y"],
+    );
+    let r = rewrite(&mut m);
+    assert_eq!(
+        r,
+        RewriteReport {
+            winograd_convs: 2,
+            conv_transposes: 0,
+            fused_relus: 1
+        }
+    );
+    // c2 has two readers: its Relu stays.
+    assert_eq!(
+        ops(&m),
+        vec![
+            ("WinogradConv3d".into(), "r1".into(), 1),
+            ("WinogradConv3d".into(), "c2".into(), 0),
+            ("Relu".into(), "r2".into(), -1),
+            ("Add".into(), "y".into(), -1),
+        ]
+    );
+    let n = &m.graph.as_ref().unwrap().node[0];
+    assert_eq!(n.domain, RUNTIME_DOMAIN);
+    assert_eq!(n.input, vec!["x".to_string(), "w".to_string()]);
+    assert!(m
+        .opset_import
+        .iter()
+        .any(|o| o.domain == RUNTIME_DOMAIN && o.version == 1));
+}
+
+#[test]
+fn leaves_other_convolutions_alone() {
+    let two_d = node(
+        "Conv",
+        &["x", "w2"],
+        "a",
+        vec![ints("kernel_shape", &[3, 3]), ints("pads", &[1; 4])],
+    );
+    let mut grouped = conv("x", "w", "f", 1, 1);
+    grouped.attribute.push(AttributeProto {
+        name: "group".into(),
+        r#type: AttributeType::Int as i32,
+        i: 2,
+        ..Default::default()
+    });
+    let mut no_pads = conv("x", "w", "g", 1, 1);
+    no_pads.attribute.retain(|a| a.name != "pads");
+    let mut m = model(
+        vec![
+            two_d,
+            conv("x", "w", "b", 2, 1),        // stride 2
+            conv("x", "w", "c", 1, 0),        // no padding
+            conv("x", "w5", "d", 1, 1),       // 5×5×5 kernel
+            conv("x", "computed", "e", 1, 1), // weights computed at run time
+            grouped,
+            no_pads, // ONNX default padding is 0
+        ],
+        vec![
+            weight("w", &[4, 4, 3, 3, 3]),
+            weight("w2", &[4, 4, 3, 3]),
+            weight("w5", &[4, 4, 5, 5, 5]),
+        ],
+        &["a", "b", "c", "d", "e", "f", "g"],
+    );
+    let before = m.clone();
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
+    assert_eq!(m, before);
+}
+
+#[test]
+fn a_relu_feeding_a_graph_output_is_fused_but_a_conv_output_read_by_the_graph_is_not() {
+    let mut m = model(
+        vec![conv("x", "w", "c", 1, 1), node("Relu", &["c"], "y", vec![])],
+        vec![weight("w", &[2, 3, 3, 3, 3])],
+        &["y", "c"],
+    );
+    assert_eq!(rewrite(&mut m).fused_relus, 0);
+    let mut m = model(
+        vec![conv("x", "w", "c", 1, 1), node("Relu", &["c"], "y", vec![])],
+        vec![weight("w", &[2, 3, 3, 3, 3])],
+        &["y"],
+    );
+    assert_eq!(rewrite(&mut m).fused_relus, 1);
+    assert_eq!(ops(&m), vec![("WinogradConv3d".into(), "y".into(), 1)]);
+}
+
+#[test]
+fn fp16_weights_behind_a_cast_are_constants() {
+    let mut w16 = weight("w16", &[2, 3, 3, 3, 3]);
+    w16.data_type = 10;
+    let cast = node(
+        "Cast",
+        &["w16"],
+        "w",
+        vec![AttributeProto {
+            name: "to".into(),
+            r#type: AttributeType::Int as i32,
+            i: 1,
+            ..Default::default()
+        }],
+    );
+    let mut m = model(vec![cast, conv("x", "w", "y", 1, 1)], vec![w16], &["y"]);
+    assert_eq!(rewrite(&mut m).winograd_convs, 1);
+}
+
+fn deconv(x: &str, w: &str, out: &str, attrs: Vec<AttributeProto>) -> NodeProto {
+    node("ConvTranspose", &[x, w], out, attrs)
+}
+
+#[test]
+fn transposed_convolutions_get_their_defaults_filled_in() {
+    let mut m = model(
+        vec![
+            deconv(
+                "x",
+                "w",
+                "a",
+                vec![
+                    ints("kernel_shape", &[3, 4, 4]),
+                    ints("strides", &[2, 2, 2]),
+                    ints("pads", &[1; 6]),
+                ],
+            ),
+            node("Relu", &["a"], "b", vec![]),
+        ],
+        vec![weight("w", &[4, 2, 3, 4, 4])],
+        &["b"],
+    );
+    let r = rewrite(&mut m);
+    assert_eq!(
+        (r.conv_transposes, r.fused_relus, r.winograd_convs),
+        (1, 1, 0)
+    );
+    let n = &m.graph.as_ref().unwrap().node[0];
+    assert_eq!(n.op_type, CONV_TRANSPOSE3D);
+    assert_eq!(n.output, vec!["b".to_string()]);
+    let get = |name: &str| n.attribute.iter().find(|a| a.name == name).unwrap().clone();
+    assert_eq!(get("strides").ints, vec![2, 2, 2]);
+    assert_eq!(get("pads").ints, vec![1; 6]);
+    assert_eq!(get("output_padding").ints, vec![0; 3]);
+    assert_eq!(get("relu").i, 1);
+}
+
+#[test]
+fn transposed_convolutions_the_kernel_does_not_cover_are_left_alone() {
+    let mut with_output_shape = deconv("x", "w", "a", vec![ints("strides", &[2; 3])]);
+    with_output_shape
+        .attribute
+        .push(ints("output_shape", &[8, 8, 8]));
+    let mut m = model(
+        vec![
+            with_output_shape,
+            deconv("x", "w", "b", vec![ints("dilations", &[2; 3])]),
+            deconv("x", "w2", "c", vec![ints("strides", &[2; 2])]), // 2-D
+            // output padding must stay below the stride
+            deconv("x", "w", "d", vec![ints("output_padding", &[1; 3])]),
+            deconv("x", "computed", "e", vec![]),
+        ],
+        vec![weight("w", &[4, 2, 3, 3, 3]), weight("w2", &[4, 2, 3, 3])],
+        &["a", "b", "c", "d", "e"],
+    );
+    let before = m.clone();
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
+    assert_eq!(m, before);
+}

@@ -1,0 +1,228 @@
+//! The ops of `ai.dafstereo.runtime` ([`crate::rewrite::ops::RuntimeOp`], created by the
+//! load-time rewrites) as tract ops: inference rules, the typed op, evaluation.
+
+use super::op::panic_text;
+use crate::kernels::Threads;
+use crate::rewrite::ops::{AttrLookup, RuntimeOp};
+use crate::rewrite::RUNTIME_DOMAIN;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use tract_onnx::model::ParsingContext;
+use tract_onnx::pb::attribute_proto::AttributeType;
+use tract_onnx::pb::NodeProto;
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::internal::*;
+
+/// One rewritten node: inputs `X`, `W` and optionally `B`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RuntimeTractOp {
+    /// The ONNX node name, for error messages.
+    pub node: String,
+    pub op: RuntimeOp,
+    pub threads: Threads,
+}
+
+struct ProtoAttrs<'a>(&'a NodeProto);
+
+impl AttrLookup for ProtoAttrs<'_> {
+    fn int(&self, name: &str) -> Option<i64> {
+        let a = self.0.attribute.iter().find(|a| a.name == name)?;
+        (a.r#type() == AttributeType::Int).then_some(a.i)
+    }
+    fn ints(&self, name: &str) -> Option<Vec<i64>> {
+        let a = self.0.attribute.iter().find(|a| a.name == name)?;
+        (a.r#type() == AttributeType::Ints).then(|| a.ints.clone())
+    }
+}
+
+/// Parse a node of the runtime domain (the rewrites make them; a file may hold them too).
+pub(crate) fn build(
+    _ctx: &ParsingContext,
+    node: &NodeProto,
+) -> TractResult<(Box<dyn InferenceOp>, Vec<String>)> {
+    let label = if node.name.is_empty() {
+        node.output.first().cloned().unwrap_or_default()
+    } else {
+        node.name.clone()
+    };
+    ensure!(
+        node.domain == RUNTIME_DOMAIN,
+        "node {label}: op {} is registered for domain {RUNTIME_DOMAIN}, but the node is in domain '{}'",
+        node.op_type,
+        node.domain
+    );
+    ensure!(
+        (2..=3).contains(&node.input.len()) && node.input.iter().all(|i| !i.is_empty()),
+        "node {label} ({}): takes inputs X, W and optionally B, got {}",
+        node.op_type,
+        node.input.len()
+    );
+    let op = RuntimeOp::parse(&node.op_type, &ProtoAttrs(node))
+        .map_err(|e| format_err!("node {label}: {e}"))?;
+    let op = RuntimeTractOp {
+        node: label,
+        op,
+        threads: Threads::default(),
+    };
+    Ok((expand(RuntimeInference(op)), vec![]))
+}
+
+impl RuntimeTractOp {
+    /// The output shape; `X` may have symbolic dims, `W` must be concrete.
+    fn output_shape(&self, x: &[TDim], w: &[TDim]) -> TractResult<TVec<TDim>> {
+        let (node, op_type) = (&self.node, self.op.op_type());
+        let w: Vec<usize> = w
+            .iter()
+            .map(|d| d.to_i64().ok().and_then(|v| usize::try_from(v).ok()))
+            .collect::<Option<_>>()
+            .ok_or_else(|| {
+                format_err!("node {node} ({op_type}): input W must have a known shape, found {w:?}")
+            })?;
+        ensure!(
+            x.len() == 5,
+            "node {node} ({op_type}): input X must have rank 5, found {x:?}"
+        );
+        // Check everything that does not depend on the symbols with a stand-in of 1 for them.
+        let probe: Vec<usize> = x
+            .iter()
+            .map(|d| d.to_i64().map_or(1, |v| v as usize))
+            .collect();
+        let out = self
+            .op
+            .output_shape(&probe, &w)
+            .map_err(|e| format_err!("node {node}: {e}"))?;
+        let spatial = |i: usize| -> TDim {
+            match self.op.axes(&w[2..]) {
+                None => x[2 + i].clone(),
+                Some(axes) => {
+                    let a = axes[i];
+                    (x[2 + i].clone() - 1) * a.stride as i64 + (a.kernel + a.output_padding) as i64
+                        - (a.pad_begin + a.pad_end) as i64
+                }
+            }
+        };
+        Ok(tvec![
+            x[0].clone(),
+            out[1].to_dim(),
+            spatial(0),
+            spatial(1),
+            spatial(2)
+        ])
+    }
+}
+
+impl Op for RuntimeTractOp {
+    fn name(&self) -> StaticName {
+        self.op.op_type().into()
+    }
+
+    fn info(&self) -> TractResult<Vec<String>> {
+        Ok(vec![format!("{:?}", self.op)])
+    }
+
+    op_as_typed_op!();
+}
+
+impl EvalOp for RuntimeTractOp {
+    op_out_of_plan!();
+
+    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let (node, op_type) = (&self.node, self.op.op_type());
+        let names = ["X", "W", "B"];
+        let mut plain = Vec::with_capacity(inputs.len());
+        for t in &inputs {
+            plain.push(t.try_as_plain_ram()?);
+        }
+        let mut data = Vec::with_capacity(inputs.len());
+        for (p, name) in plain.iter().zip(names) {
+            data.push(p.as_slice::<f32>().map_err(|_| {
+                format_err!("node {node} ({op_type}): input {name} must be float32")
+            })?);
+        }
+        let (xs, ws) = (inputs[0].shape(), inputs[1].shape());
+        let out_shape = self
+            .op
+            .output_shape(xs, ws)
+            .map_err(|e| format_err!("node {node}: {e}"))?;
+        // SAFETY: the kernels write every element of `out` (their contract) before anyone
+        // reads it; on an error the tensor is dropped unread.
+        let mut out = unsafe { Tensor::uninitialized::<f32>(&out_shape)? };
+        let result = catch_unwind(AssertUnwindSafe(|| -> TractResult<()> {
+            let mut o = out.try_as_plain_ram_mut()?;
+            self.op
+                .run(
+                    (xs, data[0]),
+                    (ws, data[1]),
+                    data.get(2).copied(),
+                    o.as_slice_mut::<f32>()?,
+                    self.threads,
+                )
+                .map_err(|e| format_err!("node {node}: {e}"))
+        }));
+        match result {
+            Ok(r) => r?,
+            Err(p) => bail!(
+                "node {node} ({op_type}): kernel panicked: {}",
+                panic_text(&p)
+            ),
+        }
+        Ok(tvec!(out.into_tvalue()))
+    }
+}
+
+impl TypedOp for RuntimeTractOp {
+    as_op!();
+
+    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+        for f in inputs {
+            ensure!(
+                f.datum_type == f32::datum_type(),
+                "node {} ({}): inputs must be float32, found {:?}",
+                self.node,
+                self.op.op_type(),
+                f.datum_type
+            );
+        }
+        let shape = self.output_shape(inputs[0].shape.dims(), inputs[1].shape.dims())?;
+        Ok(tvec!(f32::fact(shape)))
+    }
+}
+
+/// The inference-stage face of [`RuntimeTractOp`].
+#[derive(Debug, Clone)]
+struct RuntimeInference(RuntimeTractOp);
+
+impl Expansion for RuntimeInference {
+    fn name(&self) -> StaticName {
+        self.0.op.op_type().into()
+    }
+
+    fn rules<'r, 'p: 'r, 's: 'r>(
+        &'s self,
+        s: &mut Solver<'r>,
+        inputs: &'p [TensorProxy],
+        outputs: &'p [TensorProxy],
+    ) -> InferenceResult {
+        check_output_arity(outputs, 1)?;
+        for i in inputs {
+            s.equals(&i.datum_type, f32::datum_type())?;
+        }
+        s.equals(&outputs[0].datum_type, f32::datum_type())?;
+        s.given_2(
+            &inputs[0].shape,
+            &inputs[1].shape,
+            move |s, x: TVec<TDim>, w: TVec<TDim>| {
+                let out = self.0.output_shape(&x, &w)?;
+                s.equals(&outputs[0].shape, ShapeFactoid::from(out.to_vec()))
+            },
+        )
+    }
+
+    fn wire(
+        &self,
+        prefix: &str,
+        model: &mut TypedModel,
+        inputs: &[OutletId],
+    ) -> TractResult<TVec<OutletId>> {
+        model.wire_node(prefix, self.0.clone(), inputs)
+    }
+}
