@@ -30,6 +30,10 @@ pub enum Command {
     /// Time a model: warm-up, median and p90, peak memory, and with --profile the time by op
     /// type.
     Bench(BenchArgs),
+    /// Write a model with dafc's load-time rewrites applied (the 3×3×3 convolutions as
+    /// Winograd convolutions), for onnxruntime hosts that load libdafc_ort.so. `run`, `bench`
+    /// and `check` do this by themselves at load.
+    Optimize(OptimizeArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -127,6 +131,10 @@ pub struct RunArgs {
     /// Threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
+    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
+    #[arg(long)]
+    pub no_rewrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -143,6 +151,10 @@ pub struct CheckArgs {
     pub tolerance: f32,
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
+    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
+    #[arg(long)]
+    pub no_rewrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -152,6 +164,10 @@ pub struct BenchArgs {
     pub runtime: RuntimeArg,
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
+    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
+    #[arg(long)]
+    pub no_rewrite: bool,
     /// Timed iterations (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub iters: usize,
@@ -162,4 +178,12 @@ pub struct BenchArgs {
     /// Also write the figures as JSON to this file (for scripts/bench_zoo.py).
     #[arg(long)]
     pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct OptimizeArgs {
+    pub model: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
 }

@@ -67,7 +67,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     if a.iters == 0 {
         bail!("--iters must be at least 1");
     }
-    let mut opts = session_options(a.runtime, a.threads);
+    let mut opts = session_options(a.runtime, a.threads, a.no_rewrite);
     opts.profile = a.profile;
     let t0 = Instant::now();
     let mut s = Session::load(&a.model, opts)?;
@@ -90,6 +90,14 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         a.model.display(),
         s.backend(),
         opts.threads.0
+    );
+    let rw = s.rewrites();
+    println!(
+        "  rewrites: {} Winograd 3×3×3 convolutions, {} polyphase transposed convolutions ({} with the Relu fused){}",
+        rw.winograd_convs,
+        rw.conv_transposes,
+        rw.fused_relus,
+        if opts.rewrite { "" } else { " (--no-rewrite)" }
     );
     println!("  load {load:.3} s   warm-up {warm:.3} s");
     println!(
@@ -116,6 +124,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             "model": a.model.display().to_string(),
             "runtime": format!("{:?}", s.backend()),
             "threads": opts.threads.0,
+            "winograd_convs": rw.winograd_convs,
+            "conv_transposes": rw.conv_transposes,
+            "conv_transposes": rw.conv_transposes,
             "load_seconds": load,
             "warmup_seconds": warm,
             "median_seconds": median,

@@ -63,7 +63,10 @@ fn default_inputs(s: &Session) -> Result<Vec<NamedTensor>> {
 
 pub fn run(a: CheckArgs) -> Result<i32> {
     let model = crate::onnx::read::read(&a.model)?;
-    let tract = Session::load(&a.model, session_options(RuntimeArg::Tract, a.threads))?;
+    let tract = Session::load(
+        &a.model,
+        session_options(RuntimeArg::Tract, a.threads, a.no_rewrite),
+    )?;
     let inputs = if a.inputs.is_empty() {
         default_inputs(&tract)?
     } else {
@@ -78,8 +81,11 @@ pub fn run(a: CheckArgs) -> Result<i32> {
     }];
     outcomes.push(Outcome {
         label: "onnxruntime+dafc",
-        result: Session::load(&a.model, session_options(RuntimeArg::Ort, a.threads))
-            .and_then(|s| first(s, inputs.clone())),
+        result: Session::load(
+            &a.model,
+            session_options(RuntimeArg::Ort, a.threads, a.no_rewrite),
+        )
+        .and_then(|s| first(s, inputs.clone())),
     });
     outcomes.push(Outcome {
         label: "onnxruntime (function bodies)",

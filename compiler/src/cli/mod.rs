@@ -1,4 +1,4 @@
-//! `dafc` commands: `list`, `export`, `inspect`, `run`, `check`, `bench`.
+//! `dafc` commands: `list`, `export`, `inspect`, `run`, `check`, `bench`, `optimize`.
 //!
 //! Every failure is reported as `error: ...` with its causes on stderr and exit code 1 (2 for a
 //! usage error, from clap): never a panic.
@@ -10,6 +10,7 @@ mod export;
 mod image;
 mod inspect;
 mod list;
+mod optimize;
 mod run;
 mod stereo;
 
@@ -25,6 +26,7 @@ pub fn main() -> i32 {
         args::Command::Run(a) => run::run(a),
         args::Command::Check(a) => check::run(a),
         args::Command::Bench(a) => bench::run(a),
+        args::Command::Optimize(a) => optimize::run(a),
     };
     match result {
         Ok(code) => code,

@@ -12,7 +12,11 @@ use onnx_protobuf::ModelProto;
 use std::path::Path;
 use std::time::Instant;
 
-pub fn session_options(runtime: RuntimeArg, threads: Option<usize>) -> SessionOptions {
+pub fn session_options(
+    runtime: RuntimeArg,
+    threads: Option<usize>,
+    no_rewrite: bool,
+) -> SessionOptions {
     SessionOptions {
         backend: match runtime {
             RuntimeArg::Tract => Backend::Tract,
@@ -20,6 +24,7 @@ pub fn session_options(runtime: RuntimeArg, threads: Option<usize>) -> SessionOp
         },
         threads: threads.map_or_else(Threads::default, |t| Threads(t.max(1))),
         profile: false,
+        rewrite: !no_rewrite,
     }
 }
 
@@ -116,7 +121,7 @@ pub fn check_size_rule(model: &ModelProto, label: &str, inputs: &[NamedTensor]) 
 }
 
 pub fn run(a: RunArgs) -> Result<i32> {
-    let opts = session_options(a.runtime, a.threads);
+    let opts = session_options(a.runtime, a.threads, a.no_rewrite);
     match (&a.left, &a.right) {
         (Some(l), Some(r)) => run_stereo(&a, l, r, opts),
         _ if !a.inputs.is_empty() => run_generic(&a, opts),
