@@ -19,7 +19,7 @@ pub fn options(backend: Backend) -> SessionOptions {
     SessionOptions {
         backend,
         threads: Threads(2),
-        profile: false,
+        ..Default::default()
     }
 }
 

@@ -82,6 +82,12 @@ fn onnx_truncated_is_refused_naming_the_file() {
             &["cut.onnx", "not a valid ONNX model", "truncated"],
         );
     }
+    let out = tmp("never-written.onnx");
+    assert_fails_with(
+        &run(["optimize", s(&cut), "-o", s(&out)]),
+        &["cut.onnx", "not a valid ONNX model", "truncated"],
+    );
+    assert!(!out.exists(), "optimize wrote a file for a truncated model");
     // through `dafc run` too, before tract sees it
     assert_fails_with(
         &run_corr1d(

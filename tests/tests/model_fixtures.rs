@@ -1,7 +1,8 @@
 //! Every variant end to end: the fixture weights (regenerated with the reference's numpy script
 //! as safetensors) exported by dafc at the fixture's size, run under tract and under onnxruntime
 //! with dafc's kernels, compared with the real PyTorch output on the three statistics of the
-//! reference README §6.
+//! reference README §6. The sessions use dafc's defaults, so every 3×3×3 stride-1 convolution
+//! runs on the Winograd kernel (`dafc_runtime::rewrite`): this is also its end-to-end oracle.
 
 use dafc_conformance::models::{
     bounds, export_fixture_model, fixture_io, fixture_weights, stats, within, Flavour,
@@ -27,6 +28,14 @@ fn check(name: &str) {
             },
         )
         .unwrap_or_else(|e| panic!("{v} {backend:?}: {e:#}"));
+        // Only DispNetC without SGA has no 3-D convolutions.
+        let has_3d_convs = !name.starts_with("dispnetc") || name.ends_with("-sga");
+        let rw = s.rewrites();
+        assert_eq!(
+            rw.winograd_convs > 0,
+            has_3d_convs,
+            "{v} {backend:?}: Winograd rewrite {rw:?}"
+        );
         let t = std::time::Instant::now();
         let out = s
             .run(inputs.clone())
@@ -35,8 +44,9 @@ fn check(name: &str) {
         assert_eq!(shape, &oshape, "{v} {backend:?}: output shape");
         let st = stats(got, &want);
         println!(
-            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s)",
-            t.elapsed().as_secs_f64()
+            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; {} Winograd convs)",
+            t.elapsed().as_secs_f64(),
+            rw.winograd_convs
         );
         if !within(st, b) {
             failures.push(format!("{backend:?}: {st} exceeds {b}"));

@@ -19,6 +19,7 @@ fn profiled_equals_plain(backend: Backend) {
         backend,
         threads: Threads(2),
         profile: true,
+        ..Default::default()
     };
     let mut s = Session::load(c.model_path(), opts).unwrap();
     let plain = s.run(c.inputs.clone()).unwrap();
