@@ -7,7 +7,12 @@ peak RSS is that model's own. Writes a markdown table and a CSV:
     ratio onnxruntime / tract, ratio to the PyTorch CPU baseline of issue 4.
 
     scripts/bench_zoo.py [--variants gcnet,gcnet-sga] [--runtimes tract,ort] [--iters 3]
-                         [--threads 2] [--size HxW] [--profile] [--out target/bench]
+                         [--threads 2] [--size HxW] [--profile] [--direct] [--out target/bench]
+
+dafc's load-time rewrites are on (its default: 3x3x3 convolutions on the Winograd kernel,
+transposed convolutions on the polyphase kernel); --direct also times every model with
+`--no-rewrite` (the runtime's own convolutions) in the same run and adds the column
+"rewrite speed-up" (seconds without / seconds with).
 
 Needs a release build (`cargo build --release`) and, for onnxruntime, the venv of
 scripts/setup.sh (ORT_DYLIB_PATH is taken from .venv/ort_dylib_path when unset). Standard
@@ -57,12 +62,14 @@ def export(variant, h, w, out_dir):
     return path
 
 
-def bench(model, runtime, threads, iters, profile, out_dir):
-    js = out_dir / f"{model.stem}.{runtime}.json"
+def bench(model, runtime, threads, iters, profile, out_dir, direct=False):
+    js = out_dir / f"{model.stem}.{runtime}{'.direct' if direct else ''}.json"
     cmd = [str(DAFC), "bench", str(model), "--runtime", runtime, "--threads", str(threads),
            "--iters", str(iters), "--json", str(js)]
     if profile:
         cmd.append("--profile")
+    if direct:
+        cmd.append("--no-rewrite")
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
         sys.stderr.write(r.stdout + r.stderr)
@@ -94,6 +101,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--size", help="HxW for every variant instead of the benchmark sizes")
     ap.add_argument("--profile", action="store_true", help="time by op type as well")
+    ap.add_argument("--direct", action="store_true",
+                    help="also time the runtime's own convolutions (--no-rewrite)")
     ap.add_argument("--out", default=str(ROOT / "target" / "bench"))
     a = ap.parse_args()
 
@@ -120,11 +129,15 @@ def main():
         for rt in runtimes:
             results[(v, rt)] = bench(model, rt, a.threads, a.iters, a.profile, out_dir)
             results[(v, rt)]["size"] = f"{h}x{w}"
+            if a.direct:
+                results[(v, rt, "direct")] = bench(model, rt, a.threads, a.iters, False, out_dir,
+                                                   direct=True)
 
     rows = []
     for v in variants:
         for rt in runtimes:
             r = results[(v, rt)]
+            d = results.get((v, rt, "direct"))
             base = results.get((backbone_of(v), rt))
             other = results.get((v, "ort")) if rt == "tract" else None
             pt = PYTORCH_S.get(v) if not a.size else None
@@ -140,6 +153,10 @@ def main():
                 if other else None,
                 "pytorch_s": pt,
                 "vs_pytorch": ratio(r["median_seconds"], pt),
+                "rewritten": (r.get("winograd_convs") or 0) + (r.get("conv_transposes") or 0),
+                "direct_s": d["median_seconds"] if d else None,
+                "rewrite_speedup": ratio(d and d["median_seconds"], r["median_seconds"])
+                if d else None,
                 "top_ops": top_ops(r),
             })
 
@@ -152,15 +169,17 @@ def main():
         f"{time.strftime('%Y-%m-%d %H:%M')}, {time.time() - t0:.0f} s in all.",
         "",
         "| variant | runtime | size | median s | p90 s | peak RSS MiB | × plain backbone | "
-        "ort/tract | PyTorch s | × PyTorch | top ops |",
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|",
+        "ort/tract | PyTorch s | × PyTorch | rewritten nodes | no-rewrite s | rewrite speed-up | "
+        "top ops |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['variant']} | {r['runtime']} | {r['size']} | {fmt(r['median_s'], 3)} | "
             f"{fmt(r['p90_s'], 3)} | {fmt(r['peak_rss_mib'], 0)} | {fmt(r['vs_plain_backbone'])} | "
             f"{fmt(r['ort_over_tract'])} | {fmt(r['pytorch_s'])} | {fmt(r['vs_pytorch'])} | "
-            f"{r['top_ops']} |")
+            f"{r['rewritten']} | "
+            f"{fmt(r['direct_s'], 3)} | {fmt(r['rewrite_speedup'])} | {r['top_ops']} |")
     (out_dir / "zoo.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     print(f"\nwrote {out_dir / 'zoo.md'} and {out_dir / 'zoo.csv'}")
