@@ -44,9 +44,10 @@ fn check(name: &str) {
         assert_eq!(shape, &oshape, "{v} {backend:?}: output shape");
         let st = stats(got, &want);
         println!(
-            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; {} Winograd convs)",
+            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; rewrites: {} Winograd, {} polyphase)",
             t.elapsed().as_secs_f64(),
-            rw.winograd_convs
+            rw.winograd_convs,
+            rw.conv_transposes
         );
         if !within(st, b) {
             failures.push(format!("{backend:?}: {st} exceeds {b}"));
