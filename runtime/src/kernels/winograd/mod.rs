@@ -22,6 +22,7 @@
 //! transforms round differently (error ~1e-6 · |values| · sqrt(27·cin), see the tests).
 
 mod gemm;
+mod scratch;
 mod transform;
 
 #[cfg(test)]
@@ -30,6 +31,7 @@ mod tests;
 use super::pool::{self, SharedOut};
 use super::{simd, Threads};
 use dafc_ops::OpError;
+use scratch::{Lease, Scratch};
 
 const OP: &str = "WinogradConv3d";
 
@@ -150,17 +152,6 @@ impl Grid {
             lp: len.next_multiple_of(8),
         }
     }
-}
-
-/// Per-thread buffers, sized for the largest block.
-struct Scratch {
-    v: Vec<f32>,
-    m: Vec<f32>,
-    patch: Vec<f32>,
-    /// a zero input row (z outside the volume)
-    zero: Vec<f32>,
-    tmp: Vec<f32>,
-    q: Vec<f32>,
 }
 
 impl WinogradConv3d {
@@ -287,15 +278,18 @@ impl WinogradConv3d {
         pool::for_each_index(
             threads,
             n * grid.items_per_image(),
-            || Scratch {
-                v: vec![0.0; 64 * self.cin * lanes],
-                m: vec![0.0; 64 * cout_pad * lanes],
-                patch: vec![0.0; 16 * (2 * lp + 2)],
-                zero: vec![0.0; 2 * lp + 2],
-                tmp: vec![0.0; 32 * lp],
-                q: vec![0.0; 16 * lp],
+            || {
+                Lease::new([
+                    64 * self.cin * lanes,
+                    64 * cout_pad * lanes,
+                    16 * (2 * lp + 2),
+                    2 * lp + 2,
+                    32 * lp,
+                    16 * lp,
+                ])
             },
             |s, item| {
+                let s: &mut Scratch = s;
                 let b = grid.block(item);
                 self.input_block(&grid, &b, x, s, avx);
                 let ts = b.rows * b.lp;
