@@ -301,8 +301,42 @@ impl WinogradConv3d {
         Ok(())
     }
 
-    /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
+    /// The transforms call small helpers per row; compiling the whole block loop with AVX2
+    /// enabled lets them inline (a `target_feature` function cannot inline into a caller
+    /// without it).
     fn input_block(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // SAFETY: `avx` is only true where AVX2+FMA were detected; the body is safe code.
+            return unsafe { self.input_block_avx2(g, b, x, s) };
+        }
+        self.input_block_impl(g, b, x, s, avx);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch) {
+        self.input_block_impl(g, b, x, s, true);
+    }
+
+    fn output_block(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // SAFETY: as in `input_block`.
+            return unsafe { self.output_block_avx2(g, b, s, out) };
+        }
+        self.output_block_impl(g, b, s, out, avx);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn output_block_avx2(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut) {
+        self.output_block_impl(g, b, s, out, true);
+    }
+
+    /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
+    #[inline(always)]
+    fn input_block_impl(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
         let (d, h, w) = (g.d, g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pw = 2 * lp + 2;
@@ -348,7 +382,8 @@ impl WinogradConv3d {
     }
 
     /// The output transform of every (output channel, tile row) of the block, into `out`.
-    fn output_block(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
+    #[inline(always)]
+    fn output_block_impl(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
         let (d, h, w) = (g.d, g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pstride = self.panels * gemm::MR * ts;

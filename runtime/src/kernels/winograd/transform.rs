@@ -39,6 +39,7 @@ pub(super) fn weight_tile(g: &[f32]) -> [f32; 64] {
 }
 
 /// Four disjoint windows `start[i] .. start[i] + len` of `buf` (`start[i] + len ≤ start[i + 1]`).
+#[inline]
 pub(super) fn rows4(buf: &mut [f32], start: [usize; 4], len: usize) -> [&mut [f32]; 4] {
     let (r0, rest) = buf[start[0]..].split_at_mut(len);
     let (_, rest) = rest.split_at_mut(start[1] - start[0] - len);
@@ -81,6 +82,7 @@ fn input_z_generic(src: [&[f32]; 4], dst: [&mut [f32]; 4]) {
     }
 }
 
+#[inline]
 pub(super) fn input_z(src: [&[f32]; 4], dst: [&mut [f32]; 4], avx: bool) {
     #[cfg(target_arch = "x86_64")]
     if avx {
@@ -107,6 +109,7 @@ fn input_y_generic(patch: &mut [f32], pw: usize) {
     }
 }
 
+#[inline]
 pub(super) fn input_y(patch: &mut [f32], pw: usize, avx: bool) {
     #[cfg(target_arch = "x86_64")]
     if avx {
@@ -125,6 +128,7 @@ unsafe fn input_y_avx2(patch: &mut [f32], pw: usize) {
 
 /// The x step of the input transform for one row `s` (`2·lp + 2` samples, sample 0 at the x
 /// of tile 0 minus one): `v[px][j]` for the `lp` tiles (`lp` a multiple of 8).
+#[inline]
 pub(super) fn input_x(s: &[f32], v: [&mut [f32]; 4], lp: usize, avx: bool) {
     assert!(s.len() >= 2 * lp + 2 && v.iter().all(|r| r.len() >= lp) && lp % 8 == 0);
     #[cfg(target_arch = "x86_64")]
@@ -209,6 +213,7 @@ fn output_zy_generic(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32], q: &
     }
 }
 
+#[inline]
 pub(super) fn output_zy(
     m: &[f32],
     pstride: usize,
@@ -235,6 +240,7 @@ unsafe fn output_zy_avx2(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32], 
 
 /// The x step of the output transform, bias and ReLU, into one cropped output row segment:
 /// `out[2j] = q0 + q1 + q2 + b`, `out[2j + 1] = q1 − q2 − q3 + b` for `2j + 1 < out.len()`.
+#[inline]
 pub(super) fn output_x(q: [&[f32]; 4], out: &mut [f32], bias: f32, relu: bool, avx: bool) {
     let half = out.len().div_ceil(2);
     assert!(q.iter().all(|r| r.len() >= half));
