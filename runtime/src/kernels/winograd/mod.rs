@@ -16,8 +16,8 @@
 //!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
 //!    on zero padding).
 //!
-//! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (per
-//! thread scratch); a block's arithmetic does not depend on which thread runs it, so every
+//! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (their
+//! buffers leased from a per-thread cache, `scratch.rs`); a block's arithmetic does not depend on which thread runs it, so every
 //! thread count gives bit-identical results. Not bit-exact with a direct convolution: the
 //! transforms round differently (error ~1e-6 · |values| · sqrt(27·cin), see the tests).
 
