@@ -16,12 +16,13 @@
 //!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
 //!    on zero padding).
 //!
-//! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (per
-//! thread scratch); a block's arithmetic does not depend on which thread runs it, so every
+//! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (their
+//! buffers leased from a per-thread cache, `scratch.rs`); a block's arithmetic does not depend on which thread runs it, so every
 //! thread count gives bit-identical results. Not bit-exact with a direct convolution: the
 //! transforms round differently (error ~1e-6 · |values| · sqrt(27·cin), see the tests).
 
 mod gemm;
+mod scratch;
 mod transform;
 
 #[cfg(test)]
@@ -30,6 +31,7 @@ mod tests;
 use super::pool::{self, SharedOut};
 use super::{simd, Threads};
 use dafc_ops::OpError;
+use scratch::{Lease, Scratch};
 
 const OP: &str = "WinogradConv3d";
 
@@ -150,17 +152,6 @@ impl Grid {
             lp: len.next_multiple_of(8),
         }
     }
-}
-
-/// Per-thread buffers, sized for the largest block.
-struct Scratch {
-    v: Vec<f32>,
-    m: Vec<f32>,
-    patch: Vec<f32>,
-    /// a zero input row (z outside the volume)
-    zero: Vec<f32>,
-    tmp: Vec<f32>,
-    q: Vec<f32>,
 }
 
 impl WinogradConv3d {
@@ -287,15 +278,18 @@ impl WinogradConv3d {
         pool::for_each_index(
             threads,
             n * grid.items_per_image(),
-            || Scratch {
-                v: vec![0.0; 64 * self.cin * lanes],
-                m: vec![0.0; 64 * cout_pad * lanes],
-                patch: vec![0.0; 16 * (2 * lp + 2)],
-                zero: vec![0.0; 2 * lp + 2],
-                tmp: vec![0.0; 32 * lp],
-                q: vec![0.0; 16 * lp],
+            || {
+                Lease::new([
+                    64 * self.cin * lanes,
+                    64 * cout_pad * lanes,
+                    16 * (2 * lp + 2),
+                    2 * lp + 2,
+                    32 * lp,
+                    16 * lp,
+                ])
             },
             |s, item| {
+                let s: &mut Scratch = s;
                 let b = grid.block(item);
                 self.input_block(&grid, &b, x, s, avx);
                 let ts = b.rows * b.lp;
@@ -307,8 +301,42 @@ impl WinogradConv3d {
         Ok(())
     }
 
-    /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
+    /// The transforms call small helpers per row; compiling the whole block loop with AVX2
+    /// enabled lets them inline (a `target_feature` function cannot inline into a caller
+    /// without it).
     fn input_block(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // SAFETY: `avx` is only true where AVX2+FMA were detected; the body is safe code.
+            return unsafe { self.input_block_avx2(g, b, x, s) };
+        }
+        self.input_block_impl(g, b, x, s, avx);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch) {
+        self.input_block_impl(g, b, x, s, true);
+    }
+
+    fn output_block(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
+        #[cfg(target_arch = "x86_64")]
+        if avx {
+            // SAFETY: as in `input_block`.
+            return unsafe { self.output_block_avx2(g, b, s, out) };
+        }
+        self.output_block_impl(g, b, s, out, avx);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn output_block_avx2(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut) {
+        self.output_block_impl(g, b, s, out, true);
+    }
+
+    /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
+    #[inline(always)]
+    fn input_block_impl(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
         let (d, h, w) = (g.d, g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pw = 2 * lp + 2;
@@ -354,7 +382,8 @@ impl WinogradConv3d {
     }
 
     /// The output transform of every (output channel, tile row) of the block, into `out`.
-    fn output_block(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
+    #[inline(always)]
+    fn output_block_impl(&self, g: &Grid, b: &Block, s: &mut Scratch, out: &SharedOut, avx: bool) {
         let (d, h, w) = (g.d, g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pstride = self.panels * gemm::MR * ts;
