@@ -19,6 +19,11 @@ use dafc_ops::OpError;
 
 const OP: &str = "ConvTranspose3d";
 
+/// Output rows of one y phase per GEMM: wide enough to amortise packing the phase's weights
+/// (GANet: cout 32, K up to 512, 88 columns per row), small enough that the patch matrix
+/// (K × ROWS·Qx) stays in L2.
+const ROWS: usize = 4;
+
 /// The geometry of one axis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Axis {
@@ -207,104 +212,127 @@ impl ConvTranspose3d {
             ));
         }
         let [n, _, od, oh, _] = os;
+        let sy = self.axes[1].stride;
+        // Items: output plane (ni, oz), y phase ry, ROWS consecutive rows of that phase.
+        let blocks = oh.div_ceil(sy).div_ceil(ROWS);
         let shared = SharedOut::new(out);
-        pool::for_each_index(threads, n * od * oh, Scratch::default, |s, item| {
-            let (ni, oz, oy) = (item / (od * oh), item / oh % od, item % oh);
-            self.row(xs, x, os, ni, oz, oy, s, shared);
-        });
+        pool::for_each_index(
+            threads,
+            n * od * sy * blocks,
+            Scratch::default,
+            |s, item| {
+                let (plane, ry, b) = (item / (sy * blocks), item / blocks % sy, item % blocks);
+                let qy = (b * ROWS)..((b + 1) * ROWS).min((oh.saturating_sub(ry)).div_ceil(sy));
+                if !qy.is_empty() {
+                    self.rows(xs, x, os, plane / od, plane % od, ry, qy, s, shared);
+                }
+            },
+        );
         Ok(())
     }
 
-    /// Every output row `out[ni, :, oz, oy, :]`.
+    /// The output rows `out[ni, :, oz, sy·q + ry, :]` for `q` in `qy`: per x phase, one GEMM
+    /// over all of them (a wider GEMM amortises matrixmultiply's packing of the weights).
     #[allow(clippy::too_many_arguments)]
-    fn row(
+    fn rows(
         &self,
         xs: [usize; 5],
         x: &[f32],
         os: [usize; 5],
         ni: usize,
         oz: usize,
-        oy: usize,
+        ry: usize,
+        qy: std::ops::Range<usize>,
         s: &mut Scratch,
         shared: SharedOut,
     ) {
         let [_, cin, id, ih, iw] = xs;
         let [_, cout, od, oh, ow] = os;
         let [sz, sy, sx] = self.axes.map(|a| a.stride);
-        let (rz, ry, qz, qy) = (oz % sz, oy % sy, oz / sz, oy / sy);
+        let (rz, qz) = (oz % sz, oz / sz);
         let plane = od * oh * ow;
+        let nrows = qy.len();
+        // SAFETY (every `slice` below): this item alone writes the rows (ni, co, oz, oy) of its
+        // y phase and block; each window is dropped before the next is taken.
+        let out_row = |co: usize, q: usize| unsafe {
+            shared.slice(
+                (ni * cout + co) * plane + oz * oh * ow + (sy * q + ry) * ow,
+                ow,
+            )
+        };
         for rx in 0..sx.min(ow) {
             let qx = (ow - rx).div_ceil(sx);
             let ph = &self.phases[(rz * sy + ry) * sx + rx];
             if ph.k == 0 {
                 // No tap reaches this phase (stride above the kernel): bias only.
                 for co in 0..cout {
-                    // SAFETY: this item alone writes row (ni, co, oz, oy).
-                    let row = unsafe {
-                        shared.slice(((ni * cout + co) * od + oz) * oh * ow + oy * ow, ow)
-                    };
-                    for q in 0..qx {
-                        row[rx + q * sx] = self.activate(self.bias[co]);
+                    for q in qy.clone() {
+                        let row = out_row(co, q);
+                        for t in 0..qx {
+                            row[rx + t * sx] = self.activate(self.bias[co]);
+                        }
                     }
                 }
                 continue;
             }
+            let cols = nrows * qx;
             s.p.clear();
-            s.p.resize(ph.k * qx, 0.0);
+            s.p.resize(ph.k * cols, 0.0);
             let mut j = 0;
             for ci in 0..cin {
                 for &(_, offz) in &ph.taps[0] {
                     let iz = qz as isize + offz;
                     for &(_, offy) in &ph.taps[1] {
-                        let iy = qy as isize + offy;
-                        let inside =
-                            (0..id as isize).contains(&iz) && (0..ih as isize).contains(&iy);
                         for &(_, offx) in &ph.taps[2] {
-                            if inside {
+                            // t + offx in [0, iw): t in [max(0, −offx), min(qx, iw − offx))
+                            let lo = (-offx).max(0) as usize;
+                            let hi = (iw as isize - offx).clamp(0, qx as isize) as usize;
+                            for (r, q) in qy.clone().enumerate() {
+                                let iy = q as isize + offy;
+                                let inside = (0..id as isize).contains(&iz)
+                                    && (0..ih as isize).contains(&iy);
+                                if !inside || lo >= hi {
+                                    continue;
+                                }
                                 let src =
                                     (((ni * cin + ci) * id + iz as usize) * ih + iy as usize) * iw;
-                                let dst = &mut s.p[j * qx..(j + 1) * qx];
-                                // q + offx in [0, iw): q in [max(0, −offx), min(qx, iw − offx))
-                                let lo = (-offx).max(0) as usize;
-                                let hi = (iw as isize - offx).clamp(0, qx as isize) as usize;
-                                if lo < hi {
-                                    let from = (src as isize + lo as isize + offx) as usize;
-                                    dst[lo..hi].copy_from_slice(&x[from..from + (hi - lo)]);
-                                }
+                                let from = (src as isize + lo as isize + offx) as usize;
+                                let dst = j * cols + r * qx;
+                                s.p[dst + lo..dst + hi].copy_from_slice(&x[from..from + (hi - lo)]);
                             }
                             j += 1;
                         }
                     }
                 }
             }
-            s.c.resize(cout * qx, 0.0);
-            // SAFETY: A is cout × k, P is k × qx, C is cout × qx, all row-major and in bounds.
+            s.c.resize(cout * cols, 0.0);
+            // SAFETY: A is cout × k, P is k × cols, C is cout × cols, all row-major, in bounds.
             unsafe {
                 matrixmultiply::sgemm(
                     cout,
                     ph.k,
-                    qx,
+                    cols,
                     1.0,
                     ph.a.as_ptr(),
                     ph.k as isize,
                     1,
                     s.p.as_ptr(),
-                    qx as isize,
+                    cols as isize,
                     1,
                     0.0,
                     s.c.as_mut_ptr(),
-                    qx as isize,
+                    cols as isize,
                     1,
                 );
             }
             for co in 0..cout {
-                // SAFETY: this item alone writes row (ni, co, oz, oy); windows are dropped at
-                // the end of each iteration.
-                let row =
-                    unsafe { shared.slice((ni * cout + co) * plane + oz * oh * ow + oy * ow, ow) };
                 let b = self.bias[co];
-                for (q, &v) in s.c[co * qx..(co + 1) * qx].iter().enumerate() {
-                    row[rx + q * sx] = self.activate(v + b);
+                for (r, q) in qy.clone().enumerate() {
+                    let row = out_row(co, q);
+                    let c = &s.c[co * cols + r * qx..co * cols + (r + 1) * qx];
+                    for (t, &v) in c.iter().enumerate() {
+                        row[rx + t * sx] = self.activate(v + b);
+                    }
                 }
             }
         }
@@ -465,6 +493,20 @@ mod tests {
             false,
             true,
             2,
+        );
+    }
+
+    #[test]
+    fn rows_split_into_several_blocks() {
+        // 9 input rows: 9 (or 10) output rows per y phase, three blocks of ROWS
+        check([1, 3, 2, 9, 4], 2, [axis(3, 2, 1, 1); 3], true, true, 2);
+        check(
+            [1, 2, 2, 11, 3],
+            3,
+            [axis(3, 2, 1, 0), axis(4, 2, 1, 0), axis(4, 2, 1, 0)],
+            false,
+            false,
+            1,
         );
     }
 
