@@ -25,9 +25,10 @@ use super::Threads;
 const SEGMENT: usize = 64;
 /// Output rows per work item (see [`pass`]).
 const BAND: usize = 4;
-/// Disparities computed together: 8 independent accumulation chains hide the add latency and
-/// share each filter load.
-const DGROUP: usize = 8;
+/// Disparities computed together: independent accumulation chains that hide the add latency
+/// and share each filter load. Two rows of six (12 accumulators) fit the 16 vector registers
+/// with the two rows' filter vectors, the input vector and a product.
+const DGROUP: usize = 6;
 
 /// `shape` = [N,D,H,W] of `x` and `out`; `f` [N,3(2r+1)²,H,W].
 pub fn run(
@@ -101,21 +102,41 @@ fn pass(
                 }
                 for d0 in (0..d).step_by(DGROUP) {
                     let dg = DGROUP.min(d - d0);
-                    for y in y0..y1 {
-                        let fb = (y - y0) * taps * SEGMENT;
-                        let fr = FRow {
-                            buf: &fseg[fb..fb + taps * SEGMENT],
-                            x0,
+                    let mut y = y0;
+                    while y < y1 {
+                        let fr = |y: usize| {
+                            let fb = (y - y0) * taps * SEGMENT;
+                            FRow {
+                                buf: &fseg[fb..fb + taps * SEGMENT],
+                                x0,
+                            }
                         };
                         // SAFETY: item (ni, band) is the only one writing rows y0..y1 of volume
-                        // ni; the windows are row segments of distinct disparity planes
+                        // ni; the windows are row segments of distinct disparity planes or rows
                         // (disjoint) and are dropped before the next ones are made.
-                        let mut outs: Vec<&mut [f32]> = (d0..d0 + dg)
-                            .map(|dd| unsafe {
-                                shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0)
-                            })
-                            .collect();
-                        row_segment(&g, xs, &fr, d0, y, x0, &mut outs, avx);
+                        let row_outs = |y: usize| -> Vec<&mut [f32]> {
+                            (d0..d0 + dg)
+                                .map(|dd| unsafe {
+                                    shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0)
+                                })
+                                .collect()
+                        };
+                        if y + 1 < y1 && avx && pair_fits(&g, d0, dg, y) {
+                            let (mut o0, mut o1) = (row_outs(y), row_outs(y + 1));
+                            pair_segment(
+                                &g,
+                                xs,
+                                [&fr(y), &fr(y + 1)],
+                                d0,
+                                y,
+                                x0,
+                                [&mut o0, &mut o1],
+                            );
+                            y += 2;
+                        } else {
+                            row_segment(&g, xs, &fr(y), d0, y, x0, &mut row_outs(y), avx);
+                            y += 1;
+                        }
                     }
                 }
             }
@@ -170,6 +191,48 @@ fn row_segment(
     for (i, o) in outs.iter_mut().enumerate() {
         for xi in (x0..lo).chain(vec_end..x1) {
             o[xi - x0] = element(g, x, f, d0 + i, y, xi);
+        }
+    }
+}
+
+/// Whether rows y and y + 1 of the disparities `d0 .. d0 + dg` can run [`pair_segment`]: a full
+/// group whose every tap row and disparity is inside the volume, for a window the vector code
+/// unrolls.
+fn pair_fits(g: &Geometry, d0: usize, dg: usize, y: usize) -> bool {
+    dg == DGROUP && d0 >= 1 && d0 + dg < g.d && y >= g.r && y + 1 + g.r < g.h && g.r <= 2
+}
+
+/// [`row_segment`] for rows y and y + 1 at once (see [`pair_chunks_avx2`]); only called where
+/// [`pair_fits`] and AVX2 is present.
+fn pair_segment(
+    g: &Geometry,
+    x: &[f32],
+    f: [&FRow; 2],
+    d0: usize,
+    y: usize,
+    x0: usize,
+    outs: [&mut [&mut [f32]]; 2],
+) {
+    let [o0, o1] = outs;
+    let x1 = x0 + o0[0].len();
+    let (lo, hi) = (g.r.max(x0).min(x1), (g.w - g.r.min(g.w)).min(x1));
+    let mut vec_end = lo;
+    #[cfg(target_arch = "x86_64")]
+    if hi > lo {
+        // SAFETY: the caller checked AVX2; [lo, hi) keeps every tap x ± r inside the row.
+        vec_end = unsafe {
+            match 2 * g.r + 1 {
+                1 => pair_chunks_avx2::<1>(g, x, f, d0, y, lo, hi, x0, o0, o1),
+                3 => pair_chunks_avx2::<3>(g, x, f, d0, y, lo, hi, x0, o0, o1),
+                _ => pair_chunks_avx2::<5>(g, x, f, d0, y, lo, hi, x0, o0, o1),
+            }
+        };
+    }
+    for (k, rows) in [o0, o1].into_iter().enumerate() {
+        for (i, o) in rows.iter_mut().enumerate() {
+            for xi in (x0..lo).chain(vec_end..x1) {
+                o[xi - x0] = element(g, x, f[k], d0 + i, y + k, xi);
+            }
         }
     }
 }
@@ -331,5 +394,115 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
         hi
     } else {
         lo
+    }
+}
+
+/// Vector chunks of 8 pixels in `[lo, hi)` of rows y and y + 1 for the [`DGROUP`] disparities
+/// `d0 ..` (all taps inside the volume, see [`pair_fits`]); `outs[k][i][p − x0]` is pixel p of
+/// row y + k, disparity d0 + i. Returns the first pixel not done.
+///
+/// The two rows' windows share S of their S + 1 input rows, so each input vector is loaded once
+/// for both rows (and each filter vector once for the whole group): about 58 loads per 8
+/// outputs instead of 84, fewer than the 75 multiplies. Each of the 12 accumulators still sees
+/// its taps in the reference order (od, dy, dx).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pair_chunks_avx2<const S: usize>(
+    g: &Geometry,
+    x: &[f32],
+    f: [&FRow; 2],
+    d0: usize,
+    y: usize,
+    lo: usize,
+    hi: usize,
+    x0: usize,
+    outs0: &mut [&mut [f32]],
+    outs1: &mut [&mut [f32]],
+) -> usize {
+    use std::arch::x86_64::*;
+    let (hw, w, r) = (g.h * g.w, g.w, g.r);
+    assert!(
+        2 * r + 1 == S
+            && x.len() == g.d * hw
+            && f.iter()
+                .all(|f| f.buf.len() == 3 * S * S * SEGMENT && f.x0 == x0)
+            && hi - x0 <= SEGMENT
+            && lo >= r
+            && lo >= x0
+            && hi + r <= w
+            && d0 >= 1
+            && d0 + DGROUP < g.d
+            && y >= r
+            && y + 1 + r < g.h
+    );
+    assert!(outs0.len() == DGROUP && outs1.len() == DGROUP);
+    assert!(outs0.iter().chain(outs1.iter()).all(|o| o.len() + x0 >= hi));
+    let (xp, fp0, fp1) = (x.as_ptr(), f[0].buf.as_ptr(), f[1].buf.as_ptr());
+    // chunk starts as in chunks_avx2: the last chunk ends exactly at hi
+    let n8 = (hi - lo) / 8;
+    let last = (hi - lo) % 8 != 0 && n8 > 0;
+    for c in 0..n8 + last as usize {
+        let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
+        let mut acc = [[_mm256_setzero_ps(); DGROUP]; 2];
+        for od in 0..3 {
+            // input row k (k = 0..=S) is y − r + k: dy = k for row y (k < S), k − 1 for y + 1
+            let xrow = xp.add((d0 + od - 1) * hw + (y - r) * w + xi - r);
+            let f0 = fp0.add(od * S * S * SEGMENT + xi - x0);
+            let f1 = fp1.add(od * S * S * SEGMENT + xi - x0);
+            input_row::<S, true, false>(&mut acc, xrow, hw, f0, f0);
+            for k in 1..S {
+                let (fa, fb) = (f0.add(k * S * SEGMENT), f1.add((k - 1) * S * SEGMENT));
+                input_row::<S, true, true>(&mut acc, xrow.add(k * w), hw, fa, fb);
+            }
+            let fb = f1.add((S - 1) * S * SEGMENT);
+            input_row::<S, false, true>(&mut acc, xrow.add(S * w), hw, fb, fb);
+        }
+        for i in 0..DGROUP {
+            _mm256_storeu_ps(outs0[i].as_mut_ptr().add(xi - x0), acc[0][i]);
+            _mm256_storeu_ps(outs1[i].as_mut_ptr().add(xi - x0), acc[1][i]);
+        }
+    }
+    if n8 > 0 {
+        hi
+    } else {
+        lo
+    }
+}
+
+/// The S horizontal taps of one input row (`xrow`, disparity planes `hw` apart) for the rows
+/// that use it: row y with filter taps `f0` if `R0`, row y + 1 with `f1` if `R1`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn input_row<const S: usize, const R0: bool, const R1: bool>(
+    acc: &mut [[std::arch::x86_64::__m256; DGROUP]; 2],
+    xrow: *const f32,
+    hw: usize,
+    f0: *const f32,
+    f1: *const f32,
+) {
+    use std::arch::x86_64::*;
+    for dx in 0..S {
+        let zero = _mm256_setzero_ps();
+        let fv0 = if R0 {
+            _mm256_loadu_ps(f0.add(dx * SEGMENT))
+        } else {
+            zero
+        };
+        let fv1 = if R1 {
+            _mm256_loadu_ps(f1.add(dx * SEGMENT))
+        } else {
+            zero
+        };
+        for i in 0..DGROUP {
+            let v = _mm256_loadu_ps(xrow.add(i * hw + dx));
+            if R0 {
+                acc[0][i] = _mm256_add_ps(acc[0][i], _mm256_mul_ps(v, fv0));
+            }
+            if R1 {
+                acc[1][i] = _mm256_add_ps(acc[1][i], _mm256_mul_ps(v, fv1));
+            }
+        }
     }
 }
