@@ -22,7 +22,7 @@ use super::simd;
 use super::Threads;
 
 /// Pixels per segment of a row (see the module docs).
-const SEGMENT: usize = 64;
+const SEGMENT: usize = 128;
 /// Output rows per work item (see [`pass`]).
 const BAND: usize = 4;
 /// Disparities computed together: independent accumulation chains that hide the add latency
