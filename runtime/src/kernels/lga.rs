@@ -4,18 +4,20 @@
 //! (od = −1..1, dy = −r..r, dx = −r..r) starting from 0 with separate multiply and add, and an
 //! out-of-range tap reads the centre value, so the result is bit-identical to `dafc_ops`.
 //!
-//! **Threads and memory.** One pass is parallel over (n, band of 4 image rows) work items; each
-//! item writes those rows of every disparity plane, walking the band innermost so the input
-//! rows it shares stay in cache. Inside an item the row is cut into 64-pixel segments so
-//! that the segment's filter taps, packed into a contiguous scratch (75 × 64 floats = 19 KB;
-//! in F they are H·W apart and would collide in a few cache sets), stay in L1 while all D
-//! disparities stream through them. The passes are separated by a barrier (each pass is one parallel call);
+//! **Threads and memory.** One pass is parallel over (n, band of [`BAND`] image rows) work
+//! items; each item writes those rows of every disparity plane, walking the band innermost so
+//! the input rows it shares stay in cache. Inside an item the row is cut into [`SEGMENT`]-pixel
+//! segments whose filter taps are packed into a contiguous scratch (in F they are H·W apart
+//! and would collide in a few cache sets), so that they stay in L2 while all D disparities
+//! stream through them. The passes are separated by a barrier (each pass is one parallel call);
 //! they ping-pong between `out` and one scratch volume so that the last pass lands in `out`.
 //!
-//! **SIMD.** 8 neighbouring pixels per vector; eight disparities are computed together, so
-//! each filter-tap load feeds eight independent multiply-add chains; the taps of an
-//! out-of-range row or disparity read the centre vector. Only the r pixels at each end of a row
-//! (whose horizontal taps leave the image) run the scalar path.
+//! **SIMD.** 8 neighbouring pixels per vector; [`DGROUP`] disparities of two rows are computed
+//! together ([`pair_chunks_avx2`]): each input vector feeds both rows and each filter vector
+//! the whole group, so the kernel is bound by the multiplies rather than the loads. Rows and
+//! disparities at the volume's edges (whose taps read the centre value) run one row at a time
+//! ([`chunks_avx2`]); only the r pixels at each end of a row (whose horizontal taps leave the
+//! image) run the scalar path.
 
 use super::pool::{self, SharedOut};
 use super::simd;
