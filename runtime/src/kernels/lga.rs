@@ -497,6 +497,8 @@ unsafe fn input_row<const S: usize, const R0: bool, const R1: bool>(
         } else {
             zero
         };
+        // `i` also selects the disparity plane of the input, so it stays an index
+        #[allow(clippy::needless_range_loop)]
         for i in 0..DGROUP {
             let v = _mm256_loadu_ps(xrow.add(i * hw + dx));
             if R0 {
