@@ -288,7 +288,7 @@ fn deconv_as_psmnet_and_gcnet_upsample() {
         output_padding: 1,
     };
     check_layer(layer, [1, 16, 3, 4, 6], 8, true, Tail::None);
-    check_layer(layer, [2, 3, 2, 3, 5], 4, false, Tail::Relu);
+    check_layer(layer, [2, 3, 2, 3, 5], 9, false, Tail::Relu);
 }
 
 #[test]
@@ -298,7 +298,7 @@ fn deconv_as_ganet_upsample() {
         output_padding: 0,
     };
     check_layer(layer, [1, 16, 3, 4, 6], 8, false, Tail::Relu);
-    check_layer(layer, [1, 5, 1, 1, 3], 3, true, Tail::ReluAndAdd);
+    check_layer(layer, [1, 5, 1, 1, 3], 11, true, Tail::ReluAndAdd);
 }
 
 /// A file that holds a `WinogradConv3d` node with a weight of the wrong shape.

@@ -5,6 +5,9 @@ use std::collections::HashMap;
 use tract_onnx::pb::attribute_proto::AttributeType;
 use tract_onnx::pb::NodeProto;
 
+/// The smallest output channel count worth the polyphase kernel.
+const MIN_COUT: i64 = 8;
+
 /// A 3-D transposed convolution with constant weights, explicit (or no) padding, dilation 1 and
 /// one group; the new node carries strides, pads and output padding with ONNX's defaults filled.
 pub(super) fn polyphase(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option<Replacement> {
@@ -12,6 +15,13 @@ pub(super) fn polyphase(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Optio
         return None;
     }
     let w = conv_like(n, weights)?;
+    // Fewer output channels than a GEMM micro-tile has rows (GCNet's final 32→1 layer): the
+    // polyphase GEMM degenerates to matrix-vector products bound by copying the patch matrix,
+    // and both runtimes' own kernels do better (measured on GCNet under onnxruntime: the five
+    // deconvolutions 0.39 s native vs 0.70 s rewritten with the 1-channel one included).
+    if w[1] < MIN_COUT {
+        return None;
+    }
     let kernel = &w[2..];
     let mut strides = vec![1; 3];
     let mut pads = vec![0; 6];

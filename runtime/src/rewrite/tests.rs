@@ -217,7 +217,7 @@ fn transposed_convolutions_get_their_defaults_filled_in() {
             ),
             node("Relu", &["a"], "b", vec![]),
         ],
-        vec![weight("w", &[4, 2, 3, 4, 4])],
+        vec![weight("w", &[4, 8, 3, 4, 4])],
         &["b"],
     );
     let r = rewrite(&mut m);
@@ -249,9 +249,14 @@ fn transposed_convolutions_the_kernel_does_not_cover_are_left_alone() {
             // output padding must stay below the stride
             deconv("x", "w", "d", vec![ints("output_padding", &[1; 3])]),
             deconv("x", "computed", "e", vec![]),
+            deconv("x", "w1", "f", vec![ints("strides", &[2; 3])]), // one output channel
         ],
-        vec![weight("w", &[4, 2, 3, 3, 3]), weight("w2", &[4, 2, 3, 3])],
-        &["a", "b", "c", "d", "e"],
+        vec![
+            weight("w", &[4, 8, 3, 3, 3]),
+            weight("w2", &[4, 8, 3, 3]),
+            weight("w1", &[32, 1, 3, 3, 3]),
+        ],
+        &["a", "b", "c", "d", "e", "f"],
     );
     let before = m.clone();
     assert_eq!(rewrite(&mut m), RewriteReport::default());
