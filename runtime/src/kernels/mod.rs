@@ -15,6 +15,7 @@
 //! | `Correlation1D` | [`corr1d`] | no: FMA, same channel order |
 //! | `ConcatCostVolume` | [`ccv`] | yes (data movement) |
 //! | ONNX `Conv` 3×3×3, stride 1, pad 1 (not an `ai.dafstereo` op; called directly) | [`winograd`] | no: Winograd F(2×2×2, 3×3×3), FMA GEMM |
+//! | ONNX `Conv` 3×3 (2-D), stride 1, pad 1, dilation 1 (likewise) | [`winograd`] | no: Winograd F(2×2, 3×3), FMA GEMM |
 
 // Off x86_64 the SIMD branches are compiled out, which leaves their bookkeeping (`let mut`
 // chunk starts, the `avx` flags, the detection import) unused there; that is expected.

@@ -1,12 +1,13 @@
-//! The 64 independent products of one block, `M[p] = U[p] · V[p]` (cout × cin times
-//! cin × tiles), with a register-blocked micro-kernel.
+//! The independent products of one block, `M[p] = U[p] · V[p]` (cout × cin times cin × tiles)
+//! for every transform point p (64 for F(2×2×2, 3×3×3), 16 for F(2×2, 3×3)), with a
+//! register-blocked micro-kernel.
 //!
 //! Layouts (all f32):
-//! - `U` packed once: `[64 points][cout panels of MR][cin][MR]`, zero rows past cout, so one
+//! - `U` packed once: `[points][cout panels of MR][cin][MR]`, zero rows past cout, so one
 //!   panel's weights for one input channel are MR consecutive floats (broadcast one by one);
-//! - `V` `[64][cin][ts]`: tiles are the lanes (ts a multiple of 8), one vector load per
+//! - `V` `[points][cin][ts]`: tiles are the lanes (ts a multiple of 8), one vector load per
 //!   8 tiles;
-//! - `M` `[64][cout_pad][ts]`: the same lanes, so the output transform reads rows of tiles.
+//! - `M` `[points][cout_pad][ts]`: the same lanes, so the output transform reads rows of tiles.
 //!
 //! The micro-kernel keeps MR × NV accumulators of 8 tiles (12 of the 16 ymm registers at 6 × 2;
 //! 4 × 3 needs the same 12 plus 3 loads and made LLVM spill an accumulator in the inner loop):
@@ -22,25 +23,26 @@ const NV: usize = 2;
 /// Tiles per micro-tile.
 const NR: usize = 8 * NV;
 
-/// `u[(o·cin + c)·64 + p]` → `[64][panels][cin][MR]`.
-pub(super) fn pack(u: &[f32], cout: usize, cin: usize) -> Vec<f32> {
+/// `u[(o·cin + c)·points + p]` → `[points][panels][cin][MR]`.
+pub(super) fn pack(u: &[f32], cout: usize, cin: usize, points: usize) -> Vec<f32> {
     let panels = cout.div_ceil(MR);
-    let mut up = vec![0.0f32; 64 * panels * cin * MR];
+    let mut up = vec![0.0f32; points * panels * cin * MR];
     for o in 0..cout {
         let (t, m) = (o / MR, o % MR);
         for c in 0..cin {
-            for p in 0..64 {
-                up[((p * panels + t) * cin + c) * MR + m] = u[(o * cin + c) * 64 + p];
+            for p in 0..points {
+                up[((p * panels + t) * cin + c) * MR + m] = u[(o * cin + c) * points + p];
             }
         }
     }
     up
 }
 
-/// `m[p][o][0..ts] = Σ_c u[p][o][c] · v[p][c][0..ts]` for all 64 points and cout rows
+/// `m[p][o][0..ts] = Σ_c u[p][o][c] · v[p][c][0..ts]` for all `points` and cout rows
 /// (`ts` a multiple of 8).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn block(
+    points: usize,
     up: &[f32],
     cin: usize,
     cout: usize,
@@ -52,8 +54,8 @@ pub(super) fn block(
 ) {
     assert!(ts % 8 == 0 && cin > 0);
     let (usz, vsz, msz) = (panels * cin * MR, cin * ts, panels * MR * ts);
-    assert!(up.len() >= 64 * usz && v.len() >= 64 * vsz && m.len() >= 64 * msz);
-    for p in 0..64 {
+    assert!(up.len() >= points * usz && v.len() >= points * vsz && m.len() >= points * msz);
+    for p in 0..points {
         let (u, v, m) = (&up[p * usz..], &v[p * vsz..], &mut m[p * msz..]);
         for t in 0..panels {
             let u = &u[t * cin * MR..(t + 1) * cin * MR];

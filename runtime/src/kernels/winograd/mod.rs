@@ -6,7 +6,7 @@
 //! packed for the micro-kernel ([`gemm::pack`]). A run then walks *blocks* of tiles — up to
 //! `rows` tile rows of one tile plane, each up to `chunk` tiles long along x — sized so that the
 //! block's transformed input V (64 points × cin × tiles) and products M (64 × cout × tiles) take
-//! about [`BLOCK_BYTES`]. Per block:
+//! about [`grid::BLOCK_BYTES`]. Per block:
 //! 1. input transform ([`transform::input_z`], [`transform::input_y`], [`transform::input_x`]):
 //!    per input channel and tile row, the 4×4×(2·tiles + 2) input patch is transformed on z
 //!    while it is gathered (unit-stride rows along w) into a zero-padded scratch, then on y row
@@ -21,26 +21,28 @@
 //! thread count gives bit-identical results. Not bit-exact with a direct convolution: the
 //! transforms round differently (error ~1e-6 · |values| · sqrt(27·cin), see the tests).
 
+mod checks;
+mod conv2d;
 mod gemm;
+mod grid;
 mod scratch;
 mod transform;
+mod transform2d;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_2d;
+
+pub use conv2d::WinogradConv2d;
 
 use super::pool::{self, SharedOut};
 use super::{simd, Threads};
 use dafc_ops::OpError;
+use grid::{Block, Grid};
 use scratch::{Lease, Scratch};
 
 const OP: &str = "WinogradConv3d";
-
-/// Scratch for V and M of one block. Measured (one thread, 32→32 and 64→64 layers): the GEMM
-/// runs at ~42 GFLOP/s from 512 KB up, but the transforms get cheaper up to 2 MB and beyond,
-/// because a block's rows get longer (one tile row of 64–88 tiles instead of chunks of 8–32) and
-/// the per-row costs (16 patch rows, their zero edges, the calls) are amortised; V and M then
-/// live in L3 (8 MB) rather than L2, which the transforms stream through once.
-const BLOCK_BYTES: usize = 2 << 20;
 
 /// A 3×3×3, stride 1, pad 1 convolution with its weights transformed and packed once.
 #[derive(Debug, Clone)]
@@ -56,104 +58,6 @@ pub struct WinogradConv3d {
     relu: bool,
 }
 
-fn input_err(input: &'static str, problem: String) -> OpError {
-    OpError::Input {
-        op: OP,
-        input,
-        problem,
-    }
-}
-
-/// Where one block lies: tile plane `tz` of batch item `ni`, tile rows `ty0 .. ty0 + rows`,
-/// tiles `tx0 .. tx0 + len` of each row; a row takes `lp` (len rounded up to 8) lanes.
-#[derive(Debug, Clone, Copy)]
-struct Block {
-    ni: usize,
-    tz: usize,
-    ty0: usize,
-    rows: usize,
-    tx0: usize,
-    len: usize,
-    lp: usize,
-}
-
-/// The block grid of one run.
-#[derive(Debug, Clone, Copy)]
-struct Grid {
-    d: usize,
-    h: usize,
-    w: usize,
-    td: usize,
-    th: usize,
-    tw: usize,
-    /// tile rows per block
-    rows: usize,
-    /// tiles per block row (the last chunk of a row may be shorter)
-    chunk: usize,
-    chunks: usize,
-    groups: usize,
-}
-
-impl Grid {
-    fn new(d: usize, h: usize, w: usize, cin: usize, cout_pad: usize) -> Self {
-        let (td, th, tw) = (d.div_ceil(2), h.div_ceil(2), w.div_ceil(2));
-        let target = (BLOCK_BYTES / (64 * 4 * (cin + cout_pad))).clamp(8, 512);
-        let full = tw.next_multiple_of(8);
-        let (rows, chunk) = if full >= target {
-            let chunks = tw.div_ceil(target);
-            (1, tw.div_ceil(chunks).next_multiple_of(8))
-        } else {
-            ((target / full).clamp(1, th), tw)
-        };
-        Grid {
-            d,
-            h,
-            w,
-            td,
-            th,
-            tw,
-            rows,
-            chunk,
-            chunks: tw.div_ceil(chunk),
-            groups: th.div_ceil(rows),
-        }
-    }
-
-    fn items_per_image(&self) -> usize {
-        self.td * self.groups * self.chunks
-    }
-
-    /// Lanes of the largest block.
-    fn max_lanes(&self) -> usize {
-        self.rows * self.max_lp()
-    }
-
-    fn max_lp(&self) -> usize {
-        self.chunk.min(self.tw).next_multiple_of(8)
-    }
-
-    fn block(&self, item: usize) -> Block {
-        let per = self.items_per_image();
-        let (ni, rest) = (item / per, item % per);
-        let (tz, rest) = (
-            rest / (self.groups * self.chunks),
-            rest % (self.groups * self.chunks),
-        );
-        let (g, ch) = (rest / self.chunks, rest % self.chunks);
-        let (ty0, tx0) = (g * self.rows, ch * self.chunk);
-        let len = self.chunk.min(self.tw - tx0);
-        Block {
-            ni,
-            tz,
-            ty0,
-            rows: self.rows.min(self.th - ty0),
-            tx0,
-            len,
-            lp: len.next_multiple_of(8),
-        }
-    }
-}
-
 impl WinogradConv3d {
     /// `weights` in ONNX layout [cout, cin, 3, 3, 3]; `bias` [cout] or None; `relu`: apply
     /// max(0, ·) after the bias.
@@ -164,31 +68,7 @@ impl WinogradConv3d {
         bias: Option<&[f32]>,
         relu: bool,
     ) -> Result<Self, OpError> {
-        if cin == 0 || cout == 0 {
-            return Err(input_err(
-                "W",
-                format!("needs cout ≥ 1 and cin ≥ 1, got cout {cout}, cin {cin}"),
-            ));
-        }
-        let want = cout.checked_mul(cin).and_then(|v| v.checked_mul(27));
-        if want != Some(weights.len()) {
-            return Err(input_err(
-                "W",
-                format!(
-                    "has {} elements, [cout {cout}, cin {cin}, 3, 3, 3] needs {}",
-                    weights.len(),
-                    want.map_or("more than usize::MAX".to_string(), |v| v.to_string())
-                ),
-            ));
-        }
-        if let Some(b) = bias {
-            if b.len() != cout {
-                return Err(input_err(
-                    "B",
-                    format!("has {} elements, cout is {cout}", b.len()),
-                ));
-            }
-        }
+        checks::weights(OP, weights, cout, cin, 27, bias)?;
         let mut u = vec![0.0f32; cout * cin * 64];
         for (ut, g) in u.chunks_exact_mut(64).zip(weights.chunks_exact(27)) {
             ut.copy_from_slice(&transform::weight_tile(g));
@@ -197,7 +77,7 @@ impl WinogradConv3d {
             cin,
             cout,
             panels: cout.div_ceil(gemm::MR),
-            u: gemm::pack(&u, cout, cin),
+            u: gemm::pack(&u, cout, cin, 64),
             bias: bias.map_or_else(|| vec![0.0; cout], <[f32]>::to_vec),
             relu,
         })
@@ -235,44 +115,13 @@ impl WinogradConv3d {
         avx: bool,
     ) -> Result<(), OpError> {
         let avx = avx && simd::avx2_fma();
-        let [n, c, d, h, w] = x_shape;
-        if c != self.cin {
-            return Err(input_err(
-                "X",
-                format!(
-                    "shape {x_shape:?} has {c} channels, the weights have cin {}",
-                    self.cin
-                ),
-            ));
-        }
-        let spatial = d.checked_mul(h).and_then(|v| v.checked_mul(w));
-        let xlen = spatial.and_then(|s| s.checked_mul(n)?.checked_mul(c));
-        if xlen != Some(x.len()) {
-            return Err(input_err(
-                "X",
-                format!(
-                    "has {} elements, its shape {x_shape:?} says otherwise",
-                    x.len()
-                ),
-            ));
-        }
-        let olen = spatial.and_then(|s| s.checked_mul(n)?.checked_mul(self.cout));
-        if olen != Some(out.len()) {
-            return Err(input_err(
-                "(output)",
-                format!(
-                    "buffer has {} elements, [{n}, {}, {d}, {h}, {w}] needs {}",
-                    out.len(),
-                    self.cout,
-                    olen.map_or("more than usize::MAX".to_string(), |v| v.to_string())
-                ),
-            ));
-        }
+        let [n, _, d, h, w] = x_shape;
+        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
         if out.is_empty() {
             return Ok(());
         }
         let cout_pad = self.panels * gemm::MR;
-        let grid = Grid::new(d, h, w, self.cin, cout_pad);
+        let grid = Grid::new(d, h, w, self.cin, cout_pad, 64);
         let (lanes, lp) = (grid.max_lanes(), grid.max_lp());
         let shared = SharedOut::new(out);
         pool::for_each_index(
@@ -294,7 +143,7 @@ impl WinogradConv3d {
                 self.input_block(&grid, &b, x, s, avx);
                 let ts = b.rows * b.lp;
                 let (cin, cout, panels) = (self.cin, self.cout, self.panels);
-                gemm::block(&self.u, cin, cout, panels, &s.v, &mut s.m, ts, avx);
+                gemm::block(64, &self.u, cin, cout, panels, &s.v, &mut s.m, ts, avx);
                 self.output_block(&grid, &b, s, &shared, avx);
             },
         );

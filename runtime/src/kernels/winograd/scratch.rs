@@ -19,7 +19,7 @@ pub(super) struct Scratch {
     pub m: Vec<f32>,
     /// the 16 rows of one input patch
     pub patch: Vec<f32>,
-    /// a zero input row (z outside the volume)
+    /// a zero input row (z outside the volume; y in 2-D)
     pub zero: Vec<f32>,
     /// the output transform's intermediate rows
     pub tmp: Vec<f32>,

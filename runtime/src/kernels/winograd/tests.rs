@@ -15,10 +15,10 @@ use crate::kernels::Threads;
 use dafc_ops::OpError;
 
 /// A tiny deterministic LCG (no dependency): uniform in [-1, 1).
-struct Lcg(u64);
+pub(super) struct Lcg(pub(super) u64);
 
 impl Lcg {
-    fn next(&mut self) -> f32 {
+    pub(super) fn next(&mut self) -> f32 {
         self.0 = self
             .0
             .wrapping_mul(6364136223846793005)
@@ -26,11 +26,11 @@ impl Lcg {
         ((self.0 >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
     }
 
-    fn below(&mut self, n: usize) -> usize {
+    pub(super) fn below(&mut self, n: usize) -> usize {
         ((self.next() + 1.0) * 0.5 * n as f32) as usize % n
     }
 
-    fn vec(&mut self, n: usize) -> Vec<f32> {
+    pub(super) fn vec(&mut self, n: usize) -> Vec<f32> {
         (0..n).map(|_| self.next()).collect()
     }
 }
@@ -259,6 +259,7 @@ fn multi_block_grid_against_oracle() {
             s[4],
             s[1],
             cout.next_multiple_of(super::gemm::MR),
+            64,
         );
         assert!(
             g.chunks * g.groups > 1,
