@@ -44,9 +44,10 @@ fn check(name: &str) {
         assert_eq!(shape, &oshape, "{v} {backend:?}: output shape");
         let st = stats(got, &want);
         println!(
-            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; rewrites: {} Winograd, {} polyphase)",
+            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; rewrites: {} Winograd 3-D, {} Winograd 2-D, {} polyphase)",
             t.elapsed().as_secs_f64(),
             rw.winograd_convs,
+            rw.winograd_convs_2d,
             rw.conv_transposes
         );
         if !within(st, b) {

@@ -1,5 +1,5 @@
-//! dafc's load-time rewrites (`dafc_runtime::rewrite`: 3×3×3 convolutions on the Winograd
-//! kernel, 3-D transposed convolutions on the polyphase kernel) against each runtime's own
+//! dafc's load-time rewrites (`dafc_runtime::rewrite`: 3×3×3 and 3×3 convolutions on the
+//! Winograd kernels, 3-D transposed convolutions on the polyphase kernel) against each runtime's own
 //! convolution (the independent oracle here; the model fixtures check them against PyTorch), on
 //! one-node models: with and without bias, with a fused Relu and with a Relu that must not be
 //! fused, odd sizes, N = 2, the networks' deconvolution geometries; the errors of malformed
@@ -83,6 +83,8 @@ enum Tail {
 enum Layer {
     /// Conv, 3×3×3, pads 1, strides 1.
     Conv,
+    /// Conv, 3×3, pads 1, strides 1 (2-D, X of rank 4).
+    Conv2d,
     /// ConvTranspose with this kernel, strides 2, pads 1 and output padding.
     Deconv {
         kernel: [usize; 3],
@@ -91,15 +93,19 @@ enum Layer {
 }
 
 impl Layer {
-    fn output(&self, x: [usize; 5], cout: usize) -> [usize; 5] {
+    fn output(&self, x: &[usize], cout: usize) -> Vec<usize> {
         match *self {
-            Layer::Conv => [x[0], cout, x[2], x[3], x[4]],
+            Layer::Conv | Layer::Conv2d => {
+                let mut o = x.to_vec();
+                o[1] = cout;
+                o
+            }
             Layer::Deconv {
                 kernel,
                 output_padding,
             } => {
                 let o = |i: usize| (x[2 + i] - 1) * 2 + kernel[i] + output_padding - 2;
-                [x[0], cout, o(0), o(1), o(2)]
+                vec![x[0], cout, o(0), o(1), o(2)]
             }
         }
     }
@@ -107,19 +113,20 @@ impl Layer {
 
 /// `Y = tail(layer(X; W, B))`.
 fn conv_model(x: [usize; 5], cout: usize, bias: bool, tail: Tail) -> Vec<u8> {
-    layer_model(Layer::Conv, x, cout, bias, tail)
+    layer_model(Layer::Conv, &x, cout, bias, tail)
 }
 
-fn layer_model(layer: Layer, x: [usize; 5], cout: usize, bias: bool, tail: Tail) -> Vec<u8> {
+fn layer_model(layer: Layer, x: &[usize], cout: usize, bias: bool, tail: Tail) -> Vec<u8> {
     let cin = x[1];
     let kernel = match layer {
-        Layer::Conv => [3, 3, 3],
-        Layer::Deconv { kernel, .. } => kernel,
+        Layer::Conv => vec![3, 3, 3],
+        Layer::Conv2d => vec![3, 3],
+        Layer::Deconv { kernel, .. } => kernel.to_vec(),
     };
     let taps: usize = kernel.iter().product();
-    let wdims = match layer {
-        Layer::Conv => [cout, cin, kernel[0], kernel[1], kernel[2]],
-        Layer::Deconv { .. } => [cin, cout, kernel[0], kernel[1], kernel[2]],
+    let wdims: Vec<usize> = match layer {
+        Layer::Conv | Layer::Conv2d => [cout, cin].into_iter().chain(kernel).collect(),
+        Layer::Deconv { .. } => [cin, cout].into_iter().chain(kernel).collect(),
     };
     let mut inputs = vec!["X".to_string(), "W".to_string()];
     let mut inits = vec![initializer(
@@ -143,6 +150,15 @@ fn layer_model(layer: Layer, x: [usize; 5], cout: usize, bias: bool, tail: Tail)
                 ints("pads", &[1; 6]),
                 ints("strides", &[1; 3]),
                 ints("dilations", &[1; 3]),
+            ],
+        ),
+        Layer::Conv2d => (
+            "Conv",
+            vec![
+                ints("kernel_shape", &[3, 3]),
+                ints("pads", &[1; 4]),
+                ints("strides", &[1; 2]),
+                ints("dilations", &[1; 2]),
             ],
         ),
         Layer::Deconv {
@@ -192,7 +208,7 @@ fn layer_model(layer: Layer, x: [usize; 5], cout: usize, bias: bool, tail: Tail)
             name: "conv".into(),
             node: nodes,
             initializer: inits,
-            input: vec![value_info("X", &x)],
+            input: vec![value_info("X", x)],
             output: vec![value_info("Y", &y)],
             ..Default::default()
         }),
@@ -231,11 +247,11 @@ fn tolerance(direct: &[f32], cin: usize) -> f32 {
 
 /// Each runtime's own convolution vs dafc's Winograd kernel under tract and onnxruntime.
 fn check(x: [usize; 5], cout: usize, bias: bool, tail: Tail) {
-    check_layer(Layer::Conv, x, cout, bias, tail)
+    check_layer(Layer::Conv, &x, cout, bias, tail)
 }
 
 /// Each runtime's own layer vs dafc's kernel under tract and onnxruntime.
-fn check_layer(layer: Layer, x: [usize; 5], cout: usize, bias: bool, tail: Tail) {
+fn check_layer(layer: Layer, x: &[usize], cout: usize, bias: bool, tail: Tail) {
     let bytes = layer_model(layer, x, cout, bias, tail);
     let input: NamedTensor = ("X".into(), x.to_vec(), values(x.iter().product(), 3));
     let what = format!("{layer:?} x {x:?} cout {cout} bias {bias} {tail:?}");
@@ -282,13 +298,25 @@ fn single_voxel_depth_and_width() {
 }
 
 #[test]
+fn conv2d_as_psmnet_feature_extraction() {
+    check_layer(Layer::Conv2d, &[1, 32, 12, 40], 32, true, Tail::Relu);
+    check_layer(Layer::Conv2d, &[1, 128, 5, 9], 128, false, Tail::None);
+}
+
+#[test]
+fn conv2d_at_odd_sizes_two_images_and_a_relu_read_twice() {
+    check_layer(Layer::Conv2d, &[2, 5, 7, 3], 3, true, Tail::ReluAndAdd);
+    check_layer(Layer::Conv2d, &[1, 3, 1, 1], 2, false, Tail::Relu);
+}
+
+#[test]
 fn deconv_as_psmnet_and_gcnet_upsample() {
     let layer = Layer::Deconv {
         kernel: [3, 3, 3],
         output_padding: 1,
     };
-    check_layer(layer, [1, 16, 3, 4, 6], 8, true, Tail::None);
-    check_layer(layer, [2, 3, 2, 3, 5], 4, false, Tail::Relu);
+    check_layer(layer, &[1, 16, 3, 4, 6], 8, true, Tail::None);
+    check_layer(layer, &[2, 3, 2, 3, 5], 4, false, Tail::Relu);
 }
 
 #[test]
@@ -297,8 +325,8 @@ fn deconv_as_ganet_upsample() {
         kernel: [3, 4, 4],
         output_padding: 0,
     };
-    check_layer(layer, [1, 16, 3, 4, 6], 8, false, Tail::Relu);
-    check_layer(layer, [1, 5, 1, 1, 3], 3, true, Tail::ReluAndAdd);
+    check_layer(layer, &[1, 16, 3, 4, 6], 8, false, Tail::Relu);
+    check_layer(layer, &[1, 5, 1, 1, 3], 3, true, Tail::ReluAndAdd);
 }
 
 /// A file that holds a `WinogradConv3d` node with a weight of the wrong shape.

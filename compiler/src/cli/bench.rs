@@ -93,8 +93,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     );
     let rw = s.rewrites();
     println!(
-        "  rewrites: {} Winograd 3×3×3 convolutions, {} polyphase transposed convolutions ({} with the Relu fused){}",
+        "  rewrites: {} Winograd 3×3×3 convolutions, {} Winograd 3×3 convolutions, {} polyphase transposed convolutions ({} with the Relu fused){}",
         rw.winograd_convs,
+        rw.winograd_convs_2d,
         rw.conv_transposes,
         rw.fused_relus,
         if opts.rewrite { "" } else { " (--no-rewrite)" }
@@ -125,7 +126,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             "runtime": format!("{:?}", s.backend()),
             "threads": opts.threads.0,
             "winograd_convs": rw.winograd_convs,
-            "conv_transposes": rw.conv_transposes,
+            "winograd_convs_2d": rw.winograd_convs_2d,
             "conv_transposes": rw.conv_transposes,
             "load_seconds": load,
             "warmup_seconds": warm,

@@ -16,10 +16,12 @@ pub fn run(a: OptimizeArgs) -> Result<i32> {
     std::fs::write(&a.output, out)
         .with_context(|| format!("cannot write {}", a.output.display()))?;
     println!(
-        "{}: {} 3×3×3 convolution(s) → {}, {} transposed convolution(s) → {} in domain {} ({} with the Relu fused)",
+        "{}: {} 3×3×3 convolution(s) → {}, {} 3×3 convolution(s) → {}, {} transposed convolution(s) → {} in domain {} ({} with the Relu fused)",
         a.output.display(),
         report.winograd_convs,
         dafc_runtime::rewrite::WINOGRAD_CONV3D,
+        report.winograd_convs_2d,
+        dafc_runtime::rewrite::WINOGRAD_CONV2D,
         report.conv_transposes,
         dafc_runtime::rewrite::CONV_TRANSPOSE3D,
         dafc_runtime::rewrite::RUNTIME_DOMAIN,

@@ -101,7 +101,7 @@ impl RuntimeOrtKernel {
             .output_shape(&xs, &ws)
             .map_err(|e| ort::Error::new(format!("node {node}: {e}")))?;
         let mut out = ctx
-            .output(0, os.to_vec())?
+            .output(0, os)?
             .ok_or_else(|| fail("onnxruntime gave no output buffer".into()))?;
         let (_, buf) = out.try_extract_tensor_mut::<f32>()?;
         self.op

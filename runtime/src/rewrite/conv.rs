@@ -1,26 +1,31 @@
-//! The Winograd rule: which `Conv` nodes become `WinogradConv3d`.
+//! The Winograd rules: which `Conv` nodes become `WinogradConv3d` or `WinogradConv2d`.
 
-use super::{conv_like, Replacement, WINOGRAD_CONV3D};
+use super::{conv_like, Replacement, WINOGRAD_CONV2D, WINOGRAD_CONV3D};
 use std::collections::HashMap;
 use tract_onnx::pb::attribute_proto::AttributeType;
 use tract_onnx::pb::{AttributeProto, NodeProto};
 
-/// A 3×3×3, stride 1, pad 1, dilation 1, one-group convolution with constant weights: the
-/// Winograd kernel computes it exactly up to rounding.
+/// A 3×3×3 (or 3×3), stride 1, pad 1, dilation 1, one-group convolution with constant weights:
+/// the Winograd kernels compute it exactly up to rounding. Dilated convolutions stay.
 pub(super) fn winograd(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option<Replacement> {
     if n.op_type != "Conv" {
         return None;
     }
-    let w = conv_like(n, weights)?;
-    if w[2..] != [3, 3, 3] {
+    let w = conv_like(n, weights, &[4, 5])?;
+    let (axes, op_type) = match w.len() {
+        5 => (3, WINOGRAD_CONV3D),
+        _ => (2, WINOGRAD_CONV2D),
+    };
+    if w[2..].iter().any(|&k| k != 3) {
         return None;
     }
-    let ints =
-        |a: &AttributeProto, want: &[i64]| a.r#type() == AttributeType::Ints && a.ints == want;
+    let ints = |a: &AttributeProto, v: i64, len: usize| {
+        a.r#type() == AttributeType::Ints && a.ints.len() == len && a.ints.iter().all(|&i| i == v)
+    };
     let understood = n.attribute.iter().all(|a| match a.name.as_str() {
-        "kernel_shape" => ints(a, &[3, 3, 3]),
-        "strides" | "dilations" => ints(a, &[1, 1, 1]),
-        "pads" => ints(a, &[1, 1, 1, 1, 1, 1]),
+        "kernel_shape" => ints(a, 3, axes),
+        "strides" | "dilations" => ints(a, 1, axes),
+        "pads" => ints(a, 1, 2 * axes),
         "group" => a.r#type() == AttributeType::Int && a.i == 1,
         // SAME_* with an odd kernel at stride 1 is padding 1 on both sides.
         "auto_pad" => {
@@ -35,7 +40,7 @@ pub(super) fn winograd(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option
         .iter()
         .any(|a| a.name == "pads" || (a.name == "auto_pad" && a.s.as_slice() != b"NOTSET"));
     (understood && padded).then(|| Replacement {
-        op_type: WINOGRAD_CONV3D,
+        op_type,
         attributes: vec![],
     })
 }

@@ -11,7 +11,7 @@ pub(super) fn polyphase(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Optio
     if n.op_type != "ConvTranspose" {
         return None;
     }
-    let w = conv_like(n, weights)?;
+    let w = conv_like(n, weights, &[5])?;
     let kernel = &w[2..];
     let mut strides = vec![1; 3];
     let mut pads = vec![0; 6];

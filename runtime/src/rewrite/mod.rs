@@ -7,7 +7,9 @@
 //! (described by [`ops::RuntimeOp`], run by [`crate::kernels`]):
 //! - [`conv`]: every 3-D convolution with a 3×3×3 kernel, stride 1, padding 1, dilation 1 and
 //!   one group (the cost-volume convolutions of every backbone, 60–75% of their run time)
-//!   becomes `WinogradConv3d`, with 3.4× fewer multiplications than a direct convolution;
+//!   becomes `WinogradConv3d`, with 3.4× fewer multiplications than a direct convolution; every
+//!   2-D one with a 3×3 kernel and the same geometry (the feature extractors) becomes
+//!   `WinogradConv2d`, with 2.25× fewer;
 //! - [`deconv`]: every 3-D transposed convolution (dilation 1, one group) becomes
 //!   `ConvTranspose3d`, a polyphase kernel that tract in particular lacks.
 //!
@@ -29,6 +31,10 @@ pub const RUNTIME_DOMAIN: &str = "ai.dafstereo.runtime";
 /// attribute `relu` (0 or 1).
 pub const WINOGRAD_CONV3D: &str = "WinogradConv3d";
 
+/// The 2-D Winograd convolution: inputs `X`, `W` `[cout, cin, 3, 3]`, optional `B`; INT
+/// attribute `relu` (0 or 1).
+pub const WINOGRAD_CONV2D: &str = "WinogradConv2d";
+
 /// The polyphase transposed convolution: inputs `X`, `W` `[cin, cout, kd, kh, kw]`, optional
 /// `B`; INTS `strides` (3), `pads` (6), `output_padding` (3), INT `relu`.
 pub const CONV_TRANSPOSE3D: &str = "ConvTranspose3d";
@@ -38,6 +44,8 @@ pub const CONV_TRANSPOSE3D: &str = "ConvTranspose3d";
 pub struct RewriteReport {
     /// Convolutions now run as [`WINOGRAD_CONV3D`].
     pub winograd_convs: usize,
+    /// 2-D convolutions now run as [`WINOGRAD_CONV2D`].
+    pub winograd_convs_2d: usize,
     /// Transposed convolutions now run as [`CONV_TRANSPOSE3D`].
     pub conv_transposes: usize,
     /// Of those, how many absorbed the `Relu` after them.
@@ -47,7 +55,7 @@ pub struct RewriteReport {
 impl RewriteReport {
     /// Nodes rewritten.
     pub fn nodes(&self) -> usize {
-        self.winograd_convs + self.conv_transposes
+        self.winograd_convs + self.winograd_convs_2d + self.conv_transposes
     }
 }
 
@@ -120,8 +128,12 @@ fn is_onnx(n: &NodeProto) -> bool {
     n.domain.is_empty() || n.domain == "ai.onnx"
 }
 
-/// `X, W[, B]` with one output and the weight a known constant: its dims.
-fn conv_like<'a>(n: &NodeProto, weights: &HashMap<&str, &'a [i64]>) -> Option<&'a [i64]> {
+/// `X, W[, B]` with one output and the weight a known constant of one of the `ranks`: its dims.
+fn conv_like<'a>(
+    n: &NodeProto,
+    weights: &HashMap<&str, &'a [i64]>,
+    ranks: &[usize],
+) -> Option<&'a [i64]> {
     if !is_onnx(n) || !(2..=3).contains(&n.input.len()) || n.output.len() != 1 {
         return None;
     }
@@ -131,7 +143,7 @@ fn conv_like<'a>(n: &NodeProto, weights: &HashMap<&str, &'a [i64]>) -> Option<&'
     weights
         .get(n.input[1].as_str())
         .copied()
-        .filter(|w| w.len() == 5 && w.iter().all(|&d| d >= 1))
+        .filter(|w| ranks.contains(&w.len()) && w.iter().all(|&d| d >= 1))
 }
 
 fn int_attr(name: &str, i: i64) -> AttributeProto {
@@ -219,6 +231,7 @@ fn rewrite_graph(graph: &mut GraphProto) -> RewriteReport {
         }
         match r.op_type {
             WINOGRAD_CONV3D => report.winograd_convs += 1,
+            WINOGRAD_CONV2D => report.winograd_convs_2d += 1,
             _ => report.conv_transposes += 1,
         }
         let n = &mut graph.node[i];

@@ -1,9 +1,9 @@
 //! The ops of [`super::RUNTIME_DOMAIN`], independent of any runtime: attributes, output shape,
 //! evaluation through [`crate::kernels`]. The tract and onnxruntime adapters wrap this.
 
-use super::{CONV_TRANSPOSE3D, WINOGRAD_CONV3D};
+use super::{CONV_TRANSPOSE3D, WINOGRAD_CONV2D, WINOGRAD_CONV3D};
 use crate::kernels::deconv::{Axis, ConvTranspose3d};
-use crate::kernels::winograd::WinogradConv3d;
+use crate::kernels::winograd::{WinogradConv2d, WinogradConv3d};
 use crate::kernels::Threads;
 use dafc_ops::OpError;
 
@@ -19,6 +19,9 @@ pub enum RuntimeOp {
     WinogradConv3d {
         relu: bool,
     },
+    WinogradConv2d {
+        relu: bool,
+    },
     ConvTranspose3d {
         strides: [usize; 3],
         /// begin z, y, x then end z, y, x (ONNX order)
@@ -29,7 +32,7 @@ pub enum RuntimeOp {
 }
 
 /// The op types of the domain.
-pub const OP_TYPES: [&str; 2] = [WINOGRAD_CONV3D, CONV_TRANSPOSE3D];
+pub const OP_TYPES: [&str; 3] = [WINOGRAD_CONV3D, WINOGRAD_CONV2D, CONV_TRANSPOSE3D];
 
 fn non_negative<const N: usize>(
     op: &str,
@@ -67,6 +70,7 @@ impl RuntimeOp {
         };
         match op_type {
             WINOGRAD_CONV3D => Ok(RuntimeOp::WinogradConv3d { relu }),
+            WINOGRAD_CONV2D => Ok(RuntimeOp::WinogradConv2d { relu }),
             CONV_TRANSPOSE3D => {
                 let op = CONV_TRANSPOSE3D;
                 let strides = non_negative(op, "strides", attrs.ints("strides"), [1; 3], 1)?;
@@ -101,13 +105,24 @@ impl RuntimeOp {
     pub fn op_type(&self) -> &'static str {
         match self {
             RuntimeOp::WinogradConv3d { .. } => WINOGRAD_CONV3D,
+            RuntimeOp::WinogradConv2d { .. } => WINOGRAD_CONV2D,
             RuntimeOp::ConvTranspose3d { .. } => CONV_TRANSPOSE3D,
+        }
+    }
+
+    /// The rank of `X`, `W` and the output: 4 for the 2-D op, 5 otherwise.
+    pub fn rank(&self) -> usize {
+        match self {
+            RuntimeOp::WinogradConv2d { .. } => 4,
+            _ => 5,
         }
     }
 
     pub fn relu(&self) -> bool {
         match self {
-            RuntimeOp::WinogradConv3d { relu } | RuntimeOp::ConvTranspose3d { relu, .. } => *relu,
+            RuntimeOp::WinogradConv3d { relu }
+            | RuntimeOp::WinogradConv2d { relu }
+            | RuntimeOp::ConvTranspose3d { relu, .. } => *relu,
         }
     }
 
@@ -135,39 +150,43 @@ impl RuntimeOp {
     fn weight_rule(&self, cin: usize) -> String {
         match self {
             RuntimeOp::WinogradConv3d { .. } => format!("[cout, {cin}, 3, 3, 3]"),
+            RuntimeOp::WinogradConv2d { .. } => format!("[cout, {cin}, 3, 3]"),
             RuntimeOp::ConvTranspose3d { .. } => format!("[{cin}, cout, kd, kh, kw]"),
         }
     }
 
-    /// Check `X` and `W` and give the output shape.
-    pub fn output_shape(&self, x: &[usize], w: &[usize]) -> Result<[usize; 5], OpError> {
+    /// Check `X` and `W` and give the output shape (of [`Self::rank`]).
+    pub fn output_shape(&self, x: &[usize], w: &[usize]) -> Result<Vec<usize>, OpError> {
         let op = self.op_type();
         let input = |input: &'static str, problem: String| OpError::Input { op, input, problem };
-        let x: [usize; 5] = x
-            .try_into()
-            .map_err(|_| input("X", format!("must have rank 5, found {x:?}")))?;
+        let rank = self.rank();
+        if x.len() != rank {
+            return Err(input("X", format!("must have rank {rank}, found {x:?}")));
+        }
         let bad_w = || {
             input(
                 "W",
                 format!("must be {}, found {w:?}", self.weight_rule(x[1])),
             )
         };
-        if w.len() != 5 {
+        if w.len() != rank {
             return Err(bad_w());
         }
         match self {
-            RuntimeOp::WinogradConv3d { .. } => {
-                if w[1] != x[1] || w[2..] != [3, 3, 3] {
+            RuntimeOp::WinogradConv3d { .. } | RuntimeOp::WinogradConv2d { .. } => {
+                if w[1] != x[1] || w[2..].iter().any(|&k| k != 3) {
                     return Err(bad_w());
                 }
-                Ok([x[0], w[0], x[2], x[3], x[4]])
+                let mut o = x.to_vec();
+                o[1] = w[0];
+                Ok(o)
             }
             RuntimeOp::ConvTranspose3d { .. } => {
                 if w[0] != x[1] {
                     return Err(bad_w());
                 }
                 let axes = self.axes(&w[2..]).expect("a transposed convolution");
-                let mut o = [x[0], w[1], 0, 0, 0];
+                let mut o = vec![x[0], w[1], 0, 0, 0];
                 for i in 0..3 {
                     o[2 + i] = axes[i].output_len(x[2 + i]).ok_or_else(|| {
                         input(
@@ -191,6 +210,12 @@ impl RuntimeOp {
         threads: Threads,
     ) -> Result<(), OpError> {
         self.output_shape(x.0, w.0)?;
+        if let RuntimeOp::WinogradConv2d { relu } = self {
+            let xs: [usize; 4] = x.0.try_into().expect("checked by output_shape");
+            // As for the 3-D op: the weight transform is a tiny share of the work.
+            return WinogradConv2d::new(w.1, w.0[0], w.0[1], bias, *relu)?
+                .run(xs, x.1, out, threads);
+        }
         let xs: [usize; 5] = x.0.try_into().expect("checked by output_shape");
         match self {
             RuntimeOp::WinogradConv3d { relu } => {
@@ -198,6 +223,7 @@ impl RuntimeOp {
                 // op stays a pure function of its inputs.
                 WinogradConv3d::new(w.1, w.0[0], w.0[1], bias, *relu)?.run(xs, x.1, out, threads)
             }
+            RuntimeOp::WinogradConv2d { .. } => unreachable!("handled above"),
             RuntimeOp::ConvTranspose3d { relu, .. } => {
                 let axes = self.axes(&w.0[2..]).expect("a transposed convolution");
                 ConvTranspose3d::new(w.1, w.0[0], w.0[1], axes, bias, *relu)?

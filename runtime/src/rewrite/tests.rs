@@ -99,6 +99,7 @@ fn rewrites_eligible_convs_and_fuses_a_sole_relu() {
         r,
         RewriteReport {
             winograd_convs: 2,
+            winograd_convs_2d: 0,
             conv_transposes: 0,
             fused_relus: 1
         }
@@ -130,6 +131,11 @@ fn leaves_other_convolutions_alone() {
         "a",
         vec![ints("kernel_shape", &[3, 3]), ints("pads", &[1; 4])],
     );
+    let two_d = NodeProto {
+        // 2-D kernel_shape on a 3-D weight: inconsistent, left to the runtime to refuse
+        input: vec!["x".into(), "w".into()],
+        ..two_d
+    };
     let mut grouped = conv("x", "w", "f", 1, 1);
     grouped.attribute.push(AttributeProto {
         name: "group".into(),
@@ -151,7 +157,6 @@ fn leaves_other_convolutions_alone() {
         ],
         vec![
             weight("w", &[4, 4, 3, 3, 3]),
-            weight("w2", &[4, 4, 3, 3]),
             weight("w5", &[4, 4, 5, 5, 5]),
         ],
         &["a", "b", "c", "d", "e", "f", "g"],
@@ -252,6 +257,111 @@ fn transposed_convolutions_the_kernel_does_not_cover_are_left_alone() {
         ],
         vec![weight("w", &[4, 2, 3, 3, 3]), weight("w2", &[4, 2, 3, 3])],
         &["a", "b", "c", "d", "e"],
+    );
+    let before = m.clone();
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
+    assert_eq!(m, before);
+}
+
+fn conv2d(x: &str, w: &str, out: &str, stride: i64, pad: i64, dilation: i64) -> NodeProto {
+    node(
+        "Conv",
+        &[x, w],
+        out,
+        vec![
+            ints("kernel_shape", &[3, 3]),
+            ints("strides", &[stride; 2]),
+            ints("pads", &[pad; 4]),
+            ints("dilations", &[dilation; 2]),
+        ],
+    )
+}
+
+#[test]
+fn rewrites_eligible_2d_convs_next_to_3d_ones() {
+    let same = node(
+        "Conv",
+        &["x", "w2", "b"],
+        "c2",
+        vec![AttributeProto {
+            name: "auto_pad".into(),
+            r#type: AttributeType::String as i32,
+            s: b"SAME_UPPER".to_vec(),
+            ..Default::default()
+        }],
+    );
+    let mut m = model(
+        vec![
+            conv2d("x", "w2", "c1", 1, 1, 1),
+            node("Relu", &["c1"], "r1", vec![]),
+            same,
+            conv("v", "w3", "c3", 1, 1),
+        ],
+        vec![weight("w2", &[8, 4, 3, 3]), weight("w3", &[4, 4, 3, 3, 3])],
+        &["r1", "c2", "c3"],
+    );
+    let r = rewrite(&mut m);
+    assert_eq!(
+        r,
+        RewriteReport {
+            winograd_convs: 1,
+            winograd_convs_2d: 2,
+            conv_transposes: 0,
+            fused_relus: 1
+        }
+    );
+    assert_eq!(r.nodes(), 3);
+    assert_eq!(
+        ops(&m),
+        vec![
+            ("WinogradConv2d".into(), "r1".into(), 1),
+            ("WinogradConv2d".into(), "c2".into(), 0),
+            ("WinogradConv3d".into(), "c3".into(), 0),
+        ]
+    );
+    let g = m.graph.as_ref().unwrap();
+    assert!(g.node.iter().all(|n| n.domain == RUNTIME_DOMAIN));
+    assert_eq!(
+        g.node[1].input,
+        vec!["x".to_string(), "w2".into(), "b".into()]
+    );
+}
+
+#[test]
+fn leaves_other_2d_convolutions_alone() {
+    let mut grouped = conv2d("x", "w", "e", 1, 1, 1);
+    grouped.attribute.push(AttributeProto {
+        name: "group".into(),
+        r#type: AttributeType::Int as i32,
+        i: 2,
+        ..Default::default()
+    });
+    let mut no_pads = conv2d("x", "w", "g", 1, 1, 1);
+    no_pads.attribute.retain(|a| a.name != "pads");
+    let one_by_one = node(
+        "Conv",
+        &["x", "w1"],
+        "c",
+        vec![ints("kernel_shape", &[1, 1]), ints("pads", &[0; 4])],
+    );
+    let mut m = model(
+        vec![
+            conv2d("x", "w", "a", 1, 2, 2), // dilation 2 (PSMNet layer4)
+            conv2d("x", "w", "b", 2, 1, 1), // stride 2
+            one_by_one,
+            conv2d("x", "w1", "d", 1, 1, 1), // a 1×1 weight behind 3×3 attributes
+            grouped,
+            conv2d("x", "w", "f", 1, 0, 1), // no padding
+            no_pads,
+            conv2d("x", "w5", "h", 1, 1, 1), // 5×5 weight
+            conv2d("x", "computed", "i", 1, 1, 1),
+        ],
+        vec![
+            weight("w", &[4, 4, 3, 3]),
+            weight("w1", &[4, 4, 1, 1]),
+            weight("w5", &[4, 4, 5, 5]),
+        ],
+        &["a", "b", "c", "d", "e", "f", "g", "h", "i"],
     );
     let before = m.clone();
     assert_eq!(rewrite(&mut m), RewriteReport::default());

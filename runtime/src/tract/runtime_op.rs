@@ -77,9 +77,10 @@ impl RuntimeTractOp {
             .ok_or_else(|| {
                 format_err!("node {node} ({op_type}): input W must have a known shape, found {w:?}")
             })?;
+        let rank = self.op.rank();
         ensure!(
-            x.len() == 5,
-            "node {node} ({op_type}): input X must have rank 5, found {x:?}"
+            x.len() == rank,
+            "node {node} ({op_type}): input X must have rank {rank}, found {x:?}"
         );
         // Check everything that does not depend on the symbols with a stand-in of 1 for them.
         let probe: Vec<usize> = x
@@ -100,13 +101,9 @@ impl RuntimeTractOp {
                 }
             }
         };
-        Ok(tvec![
-            x[0].clone(),
-            out[1].to_dim(),
-            spatial(0),
-            spatial(1),
-            spatial(2)
-        ])
+        let mut shape = tvec![x[0].clone(), out[1].to_dim()];
+        shape.extend((0..rank - 2).map(spatial));
+        Ok(shape)
     }
 }
 
