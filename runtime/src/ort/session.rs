@@ -112,7 +112,7 @@ impl OrtBackend {
     ) -> Result<Self> {
         let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
         let (rewritten, rewrites) = if rewrite && with_dafc_ops {
-            crate::rewrite::rewrite_bytes(label, bytes)?
+            crate::rewrite::rewrite_bytes(label, bytes, crate::rewrite::Target::Onnxruntime)?
         } else {
             (None, RewriteReport::default())
         };

@@ -14,7 +14,7 @@ pub(super) fn polyphase(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Optio
     if n.op_type != "ConvTranspose" {
         return None;
     }
-    let w = conv_like(n, weights)?;
+    let w = conv_like(n, weights, &[5])?;
     // Fewer output channels than a GEMM micro-tile has rows (GCNet's final 32→1 layer): the
     // polyphase GEMM degenerates to matrix-vector products bound by copying the patch matrix,
     // and both runtimes' own kernels do better (measured on GCNet under onnxruntime: the five
