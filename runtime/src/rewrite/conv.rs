@@ -7,6 +7,9 @@ use tract_onnx::pb::{AttributeProto, NodeProto};
 
 /// A 3×3×3 (or 3×3), stride 1, pad 1, dilation 1, one-group convolution with constant weights:
 /// the Winograd kernels compute it exactly up to rounding. Dilated convolutions stay.
+/// The most output channels a 2-D convolution may have to be rewritten.
+const MAX_COUT_2D: i64 = 128;
+
 pub(super) fn winograd(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option<Replacement> {
     if n.op_type != "Conv" {
         return None;
@@ -17,6 +20,13 @@ pub(super) fn winograd(n: &NodeProto, weights: &HashMap<&str, &[i64]>) -> Option
         _ => (2, WINOGRAD_CONV2D),
     };
     if w[2..].iter().any(|&k| k != 3) {
+        return None;
+    }
+    // 2-D layers with many output channels (DispNetC's 256–1024-channel convolutions at 1/8 to
+    // 1/64 resolution) have few tiles per weight: the per-run weight transform and the thin
+    // GEMMs lose to tract's own convolution there (DispNetC on tract 0.49 s → 0.82 s with
+    // them). PSMNet's feature extraction, where the rule pays, stays at ≤ 128.
+    if axes == 2 && w[0] > MAX_COUT_2D {
         return None;
     }
     let ints = |a: &AttributeProto, v: i64, len: usize| {

@@ -383,3 +383,16 @@ fn onnxruntime_keeps_its_own_2d_convolutions() {
     let r = rewrite(&mut m, Target::Onnxruntime);
     assert_eq!((r.winograd_convs_2d, r.winograd_convs), (0, 1));
 }
+
+#[test]
+fn wide_2d_convolutions_stay_with_the_runtime() {
+    let mut m = model(
+        vec![
+            conv2d("x", "w", "a", 1, 1, 1),
+            conv2d("x", "v", "b", 1, 1, 1),
+        ],
+        vec![weight("w", &[256, 64, 3, 3]), weight("v", &[128, 64, 3, 3])],
+        &["a", "b"],
+    );
+    assert_eq!(rewrite(&mut m, Target::Tract).winograd_convs_2d, 1);
+}
