@@ -52,6 +52,18 @@ impl Axis {
     }
 }
 
+/// The output's spatial size for input spatial size `x` (3 values), or an error naming `X` if
+/// an axis comes out empty. Shared with the rewrite's shape inference (`rewrite::ops`).
+pub fn output_spatial(axes: &[Axis; 3], x: &[usize]) -> Result<[usize; 3], OpError> {
+    let mut o = [0; 3];
+    for i in 0..3 {
+        o[i] = axes[i]
+            .output_len(x[i])
+            .ok_or_else(|| input_err("X", format!("spatial size {x:?} gives an empty output")))?;
+    }
+    Ok(o)
+}
+
 /// One phase's taps on the three axes and its packed weights `A[cout × K]`, K ordered as
 /// `(ci, tz, ty, tx)`.
 #[derive(Debug, Clone)]
@@ -170,16 +182,8 @@ impl ConvTranspose3d {
                 format!("has {} channels, W expects {}", x[1], self.cin),
             ));
         }
-        let mut o = [x[0], self.cout, 0, 0, 0];
-        for i in 0..3 {
-            o[2 + i] = self.axes[i].output_len(x[2 + i]).ok_or_else(|| {
-                input_err(
-                    "X",
-                    format!("spatial size {:?} gives an empty output", &x[2..]),
-                )
-            })?;
-        }
-        Ok(o)
+        let [d, h, w] = output_spatial(&self.axes, &x[2..])?;
+        Ok([x[0], self.cout, d, h, w])
     }
 
     /// x: `[n, cin, d, h, w]` → out: [`Self::output_shape`]. Every element of `out` is written.

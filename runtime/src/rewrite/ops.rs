@@ -186,16 +186,8 @@ impl RuntimeOp {
                     return Err(bad_w());
                 }
                 let axes = self.axes(&w[2..]).expect("a transposed convolution");
-                let mut o = vec![x[0], w[1], 0, 0, 0];
-                for i in 0..3 {
-                    o[2 + i] = axes[i].output_len(x[2 + i]).ok_or_else(|| {
-                        input(
-                            "X",
-                            format!("spatial size {:?} gives an empty output", &x[2..]),
-                        )
-                    })?;
-                }
-                Ok(o)
+                let [d, h, o_w] = crate::kernels::deconv::output_spatial(&axes, &x[2..])?;
+                Ok(vec![x[0], w[1], d, h, o_w])
             }
         }
     }
