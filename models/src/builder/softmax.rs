@@ -11,6 +11,15 @@
 //! regression (Σ_d d·p_d, no transpose back) 0.52 / 0.53 s, against 4.9 / 2.2 s for
 //! `Softmax` + `Mul` + `ReduceSum(axis=1)`. The arithmetic is the one `torch.softmax` does
 //! (subtract the max, exponentiate, divide by the sum), so only float rounding differs.
+//!
+//! **Why the max is a tree of `Max` nodes.** tract runs `ReduceMax` over the transposed volume
+//! through a generic per-output-element loop (the transpose is folded into the reduction's
+//! input, so the rows are strided): 0.31 s of GCNet's 1.96 s. Taken before the transpose, as
+//! elementwise `Max` of the two halves of the disparity axis, halved again until one plane is
+//! left (⌈log₂ D⌉ levels; an odd length's halves share one element, which a max ignores), it
+//! is exact — the same value — and costs tract 0.04 s; on [1,192,256,512] the whole soft-argmax
+//! went 0.38 → 0.12 s inside tract's nodes, onnxruntime unchanged (0.21 s; its own `ReduceMax`
+//! took 0.14 s there, the halving 0.07 s).
 
 use super::{BuildResult, Builder};
 use crate::ir::ValueId;
@@ -31,10 +40,33 @@ fn axis_last(rank: usize, axis: usize) -> (Vec<usize>, Vec<usize>) {
 }
 
 impl Builder {
-    /// `e = exp(x − max(x))` and `Σ e` over the last axis of `x` (kept as size 1).
-    fn exp_and_sum_last(&mut self, name: &str, x: ValueId) -> BuildResult<(ValueId, ValueId)> {
+    /// `max(x)` over `axis`, kept as size 1, as a tree of elementwise `Max` (module doc);
+    /// `ReduceMax` when the axis length is not known.
+    fn max_by_halving(&mut self, name: &str, x: ValueId, axis: usize) -> BuildResult<ValueId> {
+        let Some(mut n) = self.shape(x)[axis].known() else {
+            return Ok(self.reduce_max(name, x, axis, true));
+        };
+        let mut cur = x;
+        let mut level = 0;
+        while n > 1 {
+            let half = n.div_ceil(2);
+            let lo = self.slice(&join(name, &format!("lo{level}")), cur, axis, 0, half)?;
+            let hi = self.slice(&join(name, &format!("hi{level}")), cur, axis, n - half, n)?;
+            cur = self.max(&join(name, &format!("{level}")), lo, hi)?;
+            n = half;
+            level += 1;
+        }
+        Ok(cur)
+    }
+
+    /// `e = exp(x − m)` and `Σ e` over the last axis of `x` (kept as size 1), `m` its max there.
+    fn exp_and_sum_last(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        m: ValueId,
+    ) -> BuildResult<(ValueId, ValueId)> {
         let last = self.shape(x).len() - 1;
-        let m = self.reduce_max(&join(name, "max"), x, last, true);
         let z = self.sub(&join(name, "shift"), x, m)?;
         let e = self.exp(&join(name, "exp"), z);
         let s = self.reduce_sum(&join(name, "sum"), e, last, true);
@@ -48,8 +80,10 @@ impl Builder {
             return Ok(self.softmax_node(name, x, axis));
         }
         let (to_last, back) = axis_last(rank, axis);
+        let m = self.max_by_halving(&join(name, "max"), x, axis)?;
+        let m = self.transpose(&join(name, "max.to_last"), m, &to_last);
         let t = self.transpose(&join(name, "to_last"), x, &to_last);
-        let (e, s) = self.exp_and_sum_last(name, t)?;
+        let (e, s) = self.exp_and_sum_last(name, t, m)?;
         let p = self.div(&join(name, "div"), e, s)?;
         Ok(self.transpose(name, p, &back))
     }
@@ -65,8 +99,10 @@ impl Builder {
         let d = self.shape(cost)[1].known().ok_or_else(|| {
             super::BuildError::new(regression_name, "needs a known number of disparity levels")
         })?;
+        let m = self.max_by_halving(&join(softmax_name, "max"), cost, 1)?;
+        let m = self.transpose(&join(softmax_name, "max.to_last"), m, &[0, 2, 3, 1]);
         let t = self.transpose(&join(softmax_name, "to_last"), cost, &[0, 2, 3, 1]);
-        let (e, s) = self.exp_and_sum_last(softmax_name, t)?;
+        let (e, s) = self.exp_and_sum_last(softmax_name, t, m)?;
         let ramp = self.const_f32(
             &join(regression_name, "disparities"),
             &[d],
