@@ -14,6 +14,9 @@
 //! direct scatter's count) and the largest difference between the rewritten and native outputs.
 //! Without `--bench` (`cargo test --benches`) only a tiny smoke shape runs.
 
+mod bench_support;
+
+use bench_support::{initializer, ints, one_node_model, values};
 use criterion::{Criterion, SamplingMode};
 use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
 use prost::Message;
@@ -40,61 +43,11 @@ impl Shape {
     }
 }
 
-fn values(n: usize, seed: u64, scale: f32) -> Vec<f32> {
-    let mut s = seed | 1;
-    (0..n)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            ((s >> 40) as f32 / (1u64 << 23) as f32 - 1.0) * scale
-        })
-        .collect()
-}
-
-fn ints(name: &str, v: &[i64]) -> pb::AttributeProto {
-    pb::AttributeProto {
-        name: name.into(),
-        r#type: pb::attribute_proto::AttributeType::Ints as i32,
-        ints: v.to_vec(),
-        ..Default::default()
-    }
-}
-
-fn value_info(name: &str, dims: &[usize]) -> pb::ValueInfoProto {
-    use pb::tensor_shape_proto::{dimension::Value, Dimension};
-    let dim = dims
-        .iter()
-        .map(|&d| Dimension {
-            value: Some(Value::DimValue(d as i64)),
-            ..Default::default()
-        })
-        .collect();
-    pb::ValueInfoProto {
-        name: name.into(),
-        r#type: Some(pb::TypeProto {
-            value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
-                elem_type: 1,
-                shape: Some(pb::TensorShapeProto { dim }),
-            })),
-            ..Default::default()
-        }),
-        ..Default::default()
-    }
-}
-
 /// `Y = ConvTranspose(X, W, B)`, strides 2, pads 1.
 fn model(s: &Shape) -> Vec<u8> {
     let [k0, k1, k2] = s.kernel;
     let cin = s.x[1];
     let w = values(cin * s.cout * k0 * k1 * k2, 7, 0.05);
-    let tensor = |name: &str, dims: &[usize], data: Vec<f32>| pb::TensorProto {
-        name: name.into(),
-        dims: dims.iter().map(|&d| d as i64).collect(),
-        data_type: 1,
-        float_data: data,
-        ..Default::default()
-    };
     let node = pb::NodeProto {
         name: "deconv".into(),
         op_type: "ConvTranspose".into(),
@@ -108,25 +61,15 @@ fn model(s: &Shape) -> Vec<u8> {
         ],
         ..Default::default()
     };
-    pb::ModelProto {
-        ir_version: 8,
-        opset_import: vec![pb::OperatorSetIdProto {
-            domain: String::new(),
-            version: 17,
-        }],
-        graph: Some(pb::GraphProto {
-            name: "deconv".into(),
-            node: vec![node],
-            initializer: vec![
-                tensor("W", &[cin, s.cout, k0, k1, k2], w),
-                tensor("B", &[s.cout], values(s.cout, 9, 0.1)),
-            ],
-            input: vec![value_info("X", &s.x)],
-            output: vec![value_info("Y", &s.output())],
-            ..Default::default()
-        }),
-        ..Default::default()
-    }
+    one_node_model(
+        node,
+        vec![
+            initializer("W", &[cin, s.cout, k0, k1, k2], w),
+            initializer("B", &[s.cout], values(s.cout, 9, 0.1)),
+        ],
+        &s.x,
+        &s.output(),
+    )
     .encode_to_vec()
 }
 

@@ -17,15 +17,17 @@
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
 
+mod bench_support;
+
 #[path = "../../scripts/roofline/roofline.rs"]
 #[allow(dead_code)]
 mod roofline;
 
+use bench_support::{measure, median};
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
 use dafc_runtime::kernels::{run_into, Threads};
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use support::{attrs, l1_normalise, op, random, segments, Input, Rng};
 
 /// One benchmarked op at one shape.
@@ -297,39 +299,6 @@ fn benches(full_size: bool) -> Vec<Bench> {
 }
 
 /// Per-iteration times recorded by the benchmark closures: (id, seconds).
-static TIMES: Mutex<Vec<(String, f64)>> = Mutex::new(Vec::new());
-
-/// Benchmark `f` under criterion while recording each sample's time per iteration.
-fn measure(c: &mut Criterion, group: &str, id: &str, mut f: impl FnMut()) {
-    let key = format!("{group}/{id}");
-    c.benchmark_group(group).bench_function(id, |b| {
-        b.iter_custom(|iters| {
-            let t = Instant::now();
-            for _ in 0..iters {
-                f();
-            }
-            let el = t.elapsed();
-            TIMES
-                .lock()
-                .unwrap()
-                .push((key.clone(), el.as_secs_f64() / iters as f64));
-            el
-        })
-    });
-}
-
-fn median(key: &str) -> f64 {
-    let mut v: Vec<f64> = TIMES
-        .lock()
-        .unwrap()
-        .iter()
-        .filter(|(k, _)| k == key)
-        .map(|(_, t)| *t)
-        .collect();
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-}
-
 fn env_f64(name: &str, default: f64) -> f64 {
     std::env::var(name)
         .ok()
@@ -360,11 +329,11 @@ fn main() {
     for b in &all {
         let (fv, sv) = (views(&b.full), views(&b.small));
         let mut out = vec![0.0f32; out_len(&b.op, &fv)];
-        measure(&mut c, b.name, "optimized_2t", || {
+        measure(&mut c, b.name, "optimized_2t", false, || {
             run_into(&b.op, &fv, &mut out, Threads(2)).unwrap()
         });
         drop(out);
-        measure(&mut c, b.name, "reference", || {
+        measure(&mut c, b.name, "reference", false, || {
             std::hint::black_box(b.op.reference(&sv).unwrap());
         });
     }

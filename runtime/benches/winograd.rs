@@ -14,11 +14,14 @@
 //! Each shape also prints the largest difference between the two outputs (a sanity check on
 //! real sizes; the kernel's tests compare with an f64 oracle).
 
-use criterion::{Criterion, SamplingMode};
+mod bench_support;
+
+use bench_support::{initializer, ints, measure, median, one_node_model, values};
+use criterion::Criterion;
 use dafc_runtime::kernels::winograd::{WinogradConv2d, WinogradConv3d};
 use dafc_runtime::kernels::Threads;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 use tract_linalg::multithread::{multithread_tract_scope, Executor};
 use tract_onnx::pb;
 use tract_onnx::prelude::*;
@@ -78,41 +81,6 @@ impl Kernel {
     }
 }
 
-/// A seeded xorshift generator, uniform in [-1, 1) scaled by `s`.
-struct Rng(u64);
-
-impl Rng {
-    fn vec(&mut self, n: usize, s: f32) -> Vec<f32> {
-        (0..n)
-            .map(|_| {
-                self.0 ^= self.0 << 13;
-                self.0 ^= self.0 >> 7;
-                self.0 ^= self.0 << 17;
-                ((self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0) * s
-            })
-            .collect()
-    }
-}
-
-fn ints(name: &str, v: &[i64]) -> pb::AttributeProto {
-    pb::AttributeProto {
-        name: name.into(),
-        r#type: pb::attribute_proto::AttributeType::Ints as i32,
-        ints: v.to_vec(),
-        ..Default::default()
-    }
-}
-
-fn initializer(name: &str, dims: &[usize], data: &[f32]) -> pb::TensorProto {
-    pb::TensorProto {
-        name: name.into(),
-        dims: dims.iter().map(|&d| d as i64).collect(),
-        data_type: pb::tensor_proto::DataType::Float as i32,
-        float_data: data.to_vec(),
-        ..Default::default()
-    }
-}
-
 /// tract's optimized plan of `Y = Conv(X, W, B)` with a concrete input shape.
 fn tract_conv(s: &Shape, wt: &[f32], b: &[f32]) -> TractResult<Arc<TypedRunnableModel>> {
     let node = pb::NodeProto {
@@ -131,53 +99,19 @@ fn tract_conv(s: &Shape, wt: &[f32], b: &[f32]) -> TractResult<Arc<TypedRunnable
         },
         ..Default::default()
     };
-    let value = |name: &str, dims: &[usize]| {
-        use pb::tensor_shape_proto::{dimension::Value, Dimension};
-        let dim = dims
-            .iter()
-            .map(|&d| Dimension {
-                value: Some(Value::DimValue(d as i64)),
-                ..Default::default()
-            })
-            .collect();
-        pb::ValueInfoProto {
-            name: name.into(),
-            r#type: Some(pb::TypeProto {
-                value: Some(pb::type_proto::Value::TensorType(pb::type_proto::Tensor {
-                    elem_type: pb::tensor_proto::DataType::Float as i32,
-                    shape: Some(pb::TensorShapeProto { dim }),
-                })),
-                ..Default::default()
-            }),
-            ..Default::default()
-        }
-    };
-    let proto = pb::ModelProto {
-        ir_version: 8,
-        opset_import: vec![pb::OperatorSetIdProto {
-            domain: String::new(),
-            version: 17,
-        }],
-        graph: Some(pb::GraphProto {
-            name: "conv3d".into(),
-            node: vec![node],
-            initializer: vec![
-                initializer(
-                    "W",
-                    &[s.cout, s.cin]
-                        .into_iter()
-                        .chain(vec![3; s.spatial().len()])
-                        .collect::<Vec<_>>(),
-                    wt,
-                ),
-                initializer("B", &[s.cout], b),
-            ],
-            input: vec![value("X", &s.dims(s.cin))],
-            output: vec![value("Y", &s.dims(s.cout))],
-            ..Default::default()
-        }),
-        ..Default::default()
-    };
+    let w_dims: Vec<usize> = [s.cout, s.cin]
+        .into_iter()
+        .chain(vec![3; s.spatial().len()])
+        .collect();
+    let proto = one_node_model(
+        node,
+        vec![
+            initializer("W", &w_dims, wt.to_vec()),
+            initializer("B", &[s.cout], b.to_vec()),
+        ],
+        &s.dims(s.cin),
+        &s.dims(s.cout),
+    );
     tract_onnx::onnx()
         .model_for_proto_model(&proto)?
         .into_optimized()?
@@ -191,43 +125,6 @@ fn executor() -> Executor {
         .map_or(Executor::SingleThread, |p| {
             Executor::MultiThread(Arc::new(p))
         })
-}
-
-static TIMES: Mutex<Vec<(String, f64)>> = Mutex::new(Vec::new());
-
-/// Benchmark `f` under criterion while recording each sample's time per iteration.
-fn measure(c: &mut Criterion, group: &str, id: &str, mut f: impl FnMut()) {
-    let key = format!("{group}/{id}");
-    let mut g = c.benchmark_group(group);
-    // Flat: the same (small) iteration count per sample; a GANet conv takes about a second.
-    g.sampling_mode(SamplingMode::Flat);
-    g.bench_function(id, |b| {
-        b.iter_custom(|iters| {
-            let t = Instant::now();
-            for _ in 0..iters {
-                f();
-            }
-            let el = t.elapsed();
-            TIMES
-                .lock()
-                .unwrap()
-                .push((key.clone(), el.as_secs_f64() / iters as f64));
-            el
-        })
-    });
-    g.finish();
-}
-
-fn median(key: &str) -> f64 {
-    let mut v: Vec<f64> = TIMES
-        .lock()
-        .unwrap()
-        .iter()
-        .filter(|(k, _)| k == key)
-        .map(|(_, t)| *t)
-        .collect();
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 fn main() {
@@ -275,13 +172,13 @@ fn main() {
         .measurement_time(Duration::from_secs(3))
         .configure_from_args();
     let exec = executor();
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+
     let mut diffs = Vec::new();
     for s in &shapes {
         let vox: usize = s.spatial().iter().product();
-        let x = rng.vec(s.cin * vox, 1.0);
-        let wt = rng.vec(s.cout * s.cin * s.taps(), 0.1);
-        let b = rng.vec(s.cout, 0.1);
+        let x = values(s.cin * vox, 1, 1.0);
+        let wt = values(s.cout * s.cin * s.taps(), 2, 0.1);
+        let b = values(s.cout, 3, 0.1);
         let conv = Kernel::new(s, &wt, &b);
         let xs = s.dims(s.cin);
         let mut out = vec![0.0f32; s.cout * vox];
@@ -304,10 +201,10 @@ fn main() {
             .fold(0.0f32, f32::max);
         let peak_y = y.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         diffs.push((diff, peak_y));
-        measure(&mut c, s.name, "dafc_winograd_2t", || {
+        measure(&mut c, s.name, "dafc_winograd_2t", true, || {
             conv.run(&xs, &x, &mut out)
         });
-        measure(&mut c, s.name, "tract_conv_2t", || {
+        measure(&mut c, s.name, "tract_conv_2t", true, || {
             std::hint::black_box(run_tract());
         });
     }
