@@ -183,6 +183,14 @@ impl Builder {
 
     /// Bi/trilinear resize of the trailing spatial axes to `sizes`, PyTorch `F.interpolate`
     /// semantics (`align_corners` ↔ `align_corners` / `pytorch_half_pixel`, ops.md §0.2).
+    ///
+    /// Written as two `Resize` nodes when the last axis and another one both change: the last
+    /// axis first (at the input's size of the others), then the rest. Linear resizing is
+    /// separable and ONNX defines its coordinates per axis, so this is the same interpolation;
+    /// but tract resamples one axis at a time in axis order, vectorised over the axes after it,
+    /// so the last axis, resampled last and at the full output size, ran one scalar per output
+    /// element: GCNet's cost upsampling to [192,256,512] took 0.37 s of its 1.96 s, 0.22 s
+    /// after the split (one node per axis, innermost first, was slower: 0.25 s).
     pub fn resize_linear(
         &mut self,
         name: &str,
@@ -199,6 +207,25 @@ impl Builder {
                 format!("resize of {} to {} spatial sizes", fmt(&s), sizes.len()),
             ));
         }
+        let last = s.len() - 1;
+        let others_change = (2..last).any(|k| s[k] != out[k]);
+        if s[last] != out[last] && others_change {
+            let mut first = s;
+            first[last] = out[last];
+            let x = self.resize_node(&format!("{name}.last_axis"), x, first, align_corners)?;
+            return self.resize_node(name, x, out, align_corners);
+        }
+        self.resize_node(name, x, out, align_corners)
+    }
+
+    /// One linear `Resize` node of `x` to `out` (all axes).
+    fn resize_node(
+        &mut self,
+        name: &str,
+        x: ValueId,
+        out: Vec<Dim>,
+        align_corners: bool,
+    ) -> BuildResult<ValueId> {
         let t = self.shape_tensor(name, &out)?;
         let mode = if align_corners {
             "align_corners"
