@@ -14,3 +14,31 @@ pub(crate) fn inside(p: usize, off: isize, len: usize) -> Option<usize> {
     let q = p as isize + off;
     (q >= 0 && (q as usize) < len).then_some(q as usize)
 }
+
+/// `Σ_f (g[f, tap] − g[f, centre])²` for every tap of pixel (y, x) of batch item `ni` of a guide
+/// `g` [N,F,H,W] (`hw` = (H, W)), in tap order `ky·k + kx`, summed in f order; a tap outside the
+/// image reads 0 (the zero-padded guide of PAC and SABF).
+pub(crate) fn tap_sq_distances(
+    g: &[f32],
+    f: usize,
+    (h, w): (usize, usize),
+    ni: usize,
+    (y, x): (usize, usize),
+    offs: &[isize],
+) -> Vec<f32> {
+    let mut d = Vec::with_capacity(offs.len() * offs.len());
+    for &oy in offs {
+        for &ox in offs {
+            let pos = inside(y, oy, h).zip(inside(x, ox, w));
+            let mut s = 0.0f32;
+            for fi in 0..f {
+                let base = (ni * f + fi) * h * w;
+                let centre = g[base + y * w + x];
+                let gj = pos.map_or(0.0, |(yy, xc)| g[base + yy * w + xc]);
+                s += (gj - centre) * (gj - centre);
+            }
+            d.push(s);
+        }
+    }
+    d
+}

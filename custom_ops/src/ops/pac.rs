@@ -15,7 +15,7 @@
 use crate::attrs::{check_range, AttrSource, Attrs, MAX_SIZE_ATTR};
 use crate::op::check;
 use crate::schema::{AttrKind, AttrSpec, InputSpec, OpSchema};
-use crate::window::{inside, tap_offsets};
+use crate::window::{inside, tap_offsets, tap_sq_distances};
 use crate::{DimLike, OpError, TensorView};
 
 pub static SCHEMA: OpSchema = OpSchema {
@@ -122,20 +122,11 @@ impl PixelAdaptiveConv {
             for y in 0..h {
                 for xx in 0..w {
                     // the adaptive kernel of this pixel
-                    let mut kern = vec![0.0f32; k * k];
-                    for (ky, &oy) in offs.iter().enumerate() {
-                        for (kx, &ox) in offs.iter().enumerate() {
-                            let pos = inside(y, oy, h).zip(inside(xx, ox, w));
-                            let mut s = 0.0f32;
-                            for fi in 0..f {
-                                let base = (ni * f + fi) * hw;
-                                let centre = guide.data[base + y * w + xx];
-                                let gj = pos.map_or(0.0, |(yy, xc)| guide.data[base + yy * w + xc]);
-                                s += (gj - centre) * (gj - centre);
-                            }
-                            kern[ky * k + kx] = (-0.5 * s).exp();
-                        }
-                    }
+                    let kern: Vec<f32> =
+                        tap_sq_distances(guide.data, f, (h, w), ni, (y, xx), &offs)
+                            .into_iter()
+                            .map(|s| (-0.5 * s).exp())
+                            .collect();
                     for di in 0..dd {
                         for o in 0..cout {
                             let mut acc = 0.0f32;

@@ -17,7 +17,7 @@
 use crate::attrs::{AttrSource, Attrs, MAX_SIZE_ATTR};
 use crate::op::check;
 use crate::schema::{AttrKind, AttrSpec, InputSpec, OpSchema};
-use crate::window::{inside, tap_offsets};
+use crate::window::{inside, tap_offsets, tap_sq_distances};
 use crate::{DimLike, OpError, TensorView};
 
 pub static SCHEMA: OpSchema = OpSchema {
@@ -160,20 +160,11 @@ impl SegAwareBilateralFilter {
         for ni in 0..n {
             for y in 0..h {
                 for xx in 0..w {
-                    let mut wts = vec![0.0f32; k * k];
-                    for (ky, &oy) in offs.iter().enumerate() {
-                        for (kx, &ox) in offs.iter().enumerate() {
-                            let pos = inside(y, oy, h).zip(inside(xx, ox, w));
-                            let mut s = 0.0f32;
-                            for fi in 0..f {
-                                let base = (ni * f + fi) * hw;
-                                let ei = e.data[base + y * w + xx];
-                                let ej = pos.map_or(0.0, |(yy, xc)| e.data[base + yy * w + xc]);
-                                s += (ej - ei) * (ej - ei);
-                            }
-                            wts[ky * k + kx] = ((-0.5 * s) / sr2).exp() * sg[ky * k + kx];
-                        }
-                    }
+                    let wts: Vec<f32> = tap_sq_distances(e.data, f, (h, w), ni, (y, xx), &offs)
+                        .into_iter()
+                        .zip(&sg)
+                        .map(|(s, g)| ((-0.5 * s) / sr2).exp() * g)
+                        .collect();
                     let z = WEIGHT_SUM_EPS + wts.iter().sum::<f32>();
                     for slice in 0..c * dd {
                         let base = (ni * c * dd + slice) * hw;
