@@ -41,6 +41,11 @@ fn pac_matches_reference() {
 }
 
 #[test]
+fn pac_wide_matches_reference() {
+    run_many(cases::pac_wide, 3500, 40);
+}
+
+#[test]
 fn dfn_matches_reference() {
     run_many(cases::dfn, 4000, CASES);
 }

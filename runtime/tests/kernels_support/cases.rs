@@ -128,6 +128,37 @@ pub fn pac(rng: &mut Rng, seed: u64) -> Case {
     }
 }
 
+/// PAC at the sizes the blocked kernel splits: several input-channel chunks and output panels
+/// with a tail, rows wider than one pixel block and not a multiple of the micro-tile.
+pub fn pac_wide(rng: &mut Rng, seed: u64) -> Case {
+    let (h, w) = (
+        rng.range(1, 12),
+        rng.pick(&[1, 7, 16, 47, 48, 49, 64, 97, 130]),
+    );
+    let (n, cin, cout, f) = (
+        rng.range(1, 2),
+        rng.range(1, 10),
+        rng.range(1, 20),
+        rng.range(1, 4),
+    );
+    let (k, dil) = (rng.pick(&[3, 5]), rng.range(1, 2));
+    let (x, dims) = filter_input(rng, n, cin, h, w);
+    let g = Input(vec![n, f, h, w], segments(rng, n, f, h, w, 0.6, 0.15));
+    let wt = random(rng, &[cout, cin, k, k]);
+    let b = (rng.range(0, 1) == 1).then(|| random(rng, &[cout]));
+    let label = format!(
+        "PAC-wide seed {seed} n{n} cin{cin} cout{cout} f{f} {h}x{w} {dims} k{k} dil{dil} bias={}",
+        b.is_some()
+    );
+    let a = [("kernel_size", k as i64), ("dilation", dil as i64)];
+    Case {
+        op: op("PixelAdaptiveConv", &attrs(&a, &[])),
+        inputs: vec![Some(x), Some(g), Some(wt), b],
+        agreement: Agreement::Close,
+        label,
+    }
+}
+
 pub fn dfn(rng: &mut Rng, seed: u64) -> Case {
     let (h, w) = size(rng);
     let (n, c) = (rng.range(1, 2), rng.range(1, 6));
@@ -211,7 +242,7 @@ pub fn ccv(rng: &mut Rng, seed: u64) -> Case {
 /// A case generator: (rng, seed) → case.
 pub type Generator = fn(&mut Rng, u64) -> Case;
 
-pub const ALL: [(&str, Generator); 7] = [
+pub const ALL: [(&str, Generator); 8] = [
     ("sga", sga),
     ("lga", lga),
     ("pac", pac),
@@ -219,6 +250,7 @@ pub const ALL: [(&str, Generator); 7] = [
     ("sabf", sabf),
     ("corr1d", corr1d),
     ("ccv", ccv),
+    ("pac_wide", pac_wide),
 ];
 
 /// Run `count` random cases of generator `gen`, seeds `base..base+count`.
