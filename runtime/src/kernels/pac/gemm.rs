@@ -1,17 +1,18 @@
-//! `acc[o][i] += Σ_{kx ∈ chunk} Wmat[o][kx] · col[kx][i]`: one reduction chunk of the PAC GEMM
-//! for one pixel block, with a register-blocked micro-kernel.
+//! The per-tap GEMMs of one pixel block: `acc[o][i] += Σ_j K_j(i) · Σ_c W[o,c,j] · X[c, i+off_j]`,
+//! with a register-blocked micro-kernel on the layouts of [`super::layout`].
 //!
-//! Layouts (all f32):
-//! - `Wmat` packed once into panels `[ceil(Cout/MR)][Ktot][MR]`, zero rows past Cout, so one
-//!   panel's weights for one reduction row are MR consecutive floats (broadcast one by one) and
-//!   a chunk of rows is one contiguous slice of the panel;
-//! - `col` `[kc][stride]`, pixels the lanes;
-//! - `acc` `[panels·MR][stride]`, the same lanes.
+//! The micro-kernel keeps MR × NV sums of 8 pixels (12 of the 16 ymm registers at 6 × 2) for
+//! one tap: per input channel NV loads of the shifted X row and MR broadcasts of W feed MR·NV
+//! FMAs. After the Cin channels of the tap it adds `K_j ⊙ sums` to the accumulators in memory
+//! (2·MR·NV accesses and MR·NV FMAs per Cin·MR·NV FMAs: 1.6 % at Cin = 64). Keeping the
+//! accumulators in registers too would need 24 of them.
 //!
-//! The micro-kernel keeps MR × NV accumulators of 8 pixels (12 of the 16 ymm registers at
-//! 6 × 2): per reduction row NV loads of `col` and MR broadcasts of W feed MR·NV FMAs. The chunk
-//! of `col` (kc × stride floats) stays in L1 while all panels pass over it; the accumulators go
-//! through memory once per chunk (2·MR·NV accesses per kc·MR·NV FMAs).
+//! Loop order per block: kernel row (its k padded X rows, ≈ 14 KB at Cin = 64, stay in L1 while
+//! every panel passes over them), weight panel (its weights for that kernel row, 7.5 KB,
+//! stay in L1 across the pixel tiles), pixel tile, then the k taps of the row in the kernel.
+
+use super::super::distance::tap_offset;
+use super::layout::Geo;
 
 /// Output channels per micro-tile (the packing's panel height; the last panel of a Cout that is
 /// not a multiple runs a shorter kernel over the same layout).
@@ -21,83 +22,125 @@ const NV: usize = 2;
 /// Pixels per micro-tile.
 pub(super) const NR: usize = 8 * NV;
 
-/// `W` [Cout, Ktot] → panels `[ceil(Cout/MR)][Ktot][MR]`, zero rows past Cout.
-pub(super) fn pack(wt: &[f32], cout: usize, ktot: usize) -> Vec<f32> {
-    let tiles = cout.div_ceil(MR);
-    let mut wp = vec![0.0f32; tiles * ktot * MR];
-    for o in 0..cout {
-        let (t, m) = (o / MR, o % MR);
-        for kx in 0..ktot {
-            wp[(t * ktot + kx) * MR + m] = wt[o * ktot + kx];
+impl Geo {
+    /// `acc[o·stride + i] += Σ_j K_j(y, x0 + i) · Σ_c W[o, c, j] · X[c, y + oy_j, x0 + i + ox_j]`
+    /// for o < Cout and i < np, rounded up to whole micro-tiles (`stride` a multiple of [`NR`];
+    /// the extra lanes compute values nobody reads). `xp` is the slice's padded rows, `kern`
+    /// the Gaussian rows, `wp` the packed weights ([`super::layout`]).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn block(
+        &self,
+        xp: &[f32],
+        kern: &[f32],
+        wp: &[f32],
+        cout: usize,
+        y: usize,
+        x0: usize,
+        np: usize,
+        acc: &mut [f32],
+        stride: usize,
+        avx: bool,
+    ) {
+        let (k, dil, cin, xs, wk) = (self.k, self.dil, self.cin, self.xs, self.wk);
+        let kk = k * k;
+        let panels = cout.div_ceil(MR);
+        let r = (k - 1) / 2;
+        assert!(stride % NR == 0 && x0 % NR == 0 && np > 0 && np <= stride);
+        assert!(x0 + np <= self.w && y < self.h && acc.len() >= panels * MR * stride);
+        assert!(xp.len() == self.padded_len() && kern.len() == self.h * kk * wk);
+        assert!(wp.len() == k * panels * k * cin * MR);
+        if cin == 0 {
+            return; // no terms: the accumulators keep the bias
+        }
+        let i_last = (np - 1) / NR * NR;
+        // Padded column of tap kx = 0 for pixel x0 (`padh ≥ r·dil`), and the bounds of every
+        // access of the tiles below: a tile reads columns base + i0 + kx·dil + (0..NR) of each
+        // channel's padded row and Gaussian columns x0 + i0 + (0..NR).
+        let base = x0 + self.padh - r * dil;
+        assert!(base + i_last + (k - 1) * dil + NR <= xs && x0 + i_last + NR <= wk);
+        let krows = &kern[y * kk * wk..(y + 1) * kk * wk];
+        let s = Strides {
+            xs,
+            wk,
+            acc: stride,
+            cin,
+            k,
+            dil,
+        };
+        for ky in 0..k {
+            let yy = y as isize + tap_offset(ky * k, k, dil).0;
+            if yy < 0 || yy as usize >= self.h {
+                continue; // zero padding: the whole kernel row adds nothing
+            }
+            let yy = yy as usize;
+            let xrow = &xp[yy * cin * xs..(yy + 1) * cin * xs];
+            let kr = &krows[ky * k * wk..(ky + 1) * k * wk];
+            for t in 0..panels {
+                let wrow =
+                    &wp[(ky * panels + t) * k * cin * MR..(ky * panels + t + 1) * k * cin * MR];
+                let rows = MR.min(cout - t * MR);
+                let acc = &mut acc[t * MR * stride..(t + 1) * MR * stride];
+                for i0 in (0..np).step_by(NR) {
+                    let (b, kv, a) = (&xrow[base + i0..], &kr[x0 + i0..], &mut acc[i0..]);
+                    #[cfg(target_arch = "x86_64")]
+                    if avx {
+                        // SAFETY: AVX2+FMA present. Reads wrow[..k·cin·MR],
+                        // b[c·xs + kx·dil + (0..NR)] for c < cin, kx < k (inside xrow by the
+                        // assert on base above), kv[kx·wk + (0..NR)] (inside kr: x0 + i0 + NR ≤
+                        // wk), reads and writes a[m·stride + (0..NR)] for m < rows ≤ MR
+                        // (inside this panel's rows: i0 + NR ≤ stride).
+                        unsafe {
+                            match rows {
+                                6 => tile_avx2::<6>(wrow, b, kv, a, s),
+                                5 => tile_avx2::<5>(wrow, b, kv, a, s),
+                                4 => tile_avx2::<4>(wrow, b, kv, a, s),
+                                3 => tile_avx2::<3>(wrow, b, kv, a, s),
+                                2 => tile_avx2::<2>(wrow, b, kv, a, s),
+                                _ => tile_avx2::<1>(wrow, b, kv, a, s),
+                            }
+                        }
+                        continue;
+                    }
+                    tile_scalar(wrow, b, kv, a, s, rows);
+                }
+            }
         }
     }
-    wp
 }
 
-/// `acc[o·stride + i] += Σ_{r < kc} wp[panel(o)][kx0 + r][o % MR] · col[r·stride + i]` for
-/// o < Cout and i < np (rounded up to whole micro-tiles: `stride` is a multiple of [`NR`], the
-/// extra lanes compute values nobody reads).
-#[allow(clippy::too_many_arguments)]
-pub(super) fn accumulate(
-    wp: &[f32],
-    ktot: usize,
-    cout: usize,
-    kx0: usize,
-    kc: usize,
-    col: &[f32],
-    stride: usize,
-    np: usize,
-    acc: &mut [f32],
-    avx: bool,
-) {
-    let panels = cout.div_ceil(MR);
-    assert!(stride % NR == 0 && np <= stride && kx0 + kc <= ktot && kc > 0);
-    assert!(wp.len() >= panels * ktot * MR && col.len() >= kc * stride);
-    assert!(acc.len() >= panels * MR * stride);
-    for t in 0..panels {
-        let w = &wp[(t * ktot + kx0) * MR..(t * ktot + kx0 + kc) * MR];
-        let rows = MR.min(cout - t * MR);
-        let acc = &mut acc[t * MR * stride..(t + 1) * MR * stride];
-        for i0 in (0..np).step_by(NR) {
-            #[cfg(target_arch = "x86_64")]
-            if avx {
-                // SAFETY: AVX2+FMA present. Reads w[..kc·MR] and col[r·stride + i0 + (0..NR)]
-                // for r < kc, reads and writes acc[m·stride + i0 + (0..NR)] for m < rows ≤ MR;
-                // i0 + NR ≤ stride (stride a multiple of NR, i0 < np ≤ stride): all inside
-                // the slices asserted above.
-                unsafe {
-                    let (c, a) = (&col[i0..], &mut acc[i0..]);
-                    match rows {
-                        6 => tile_avx2::<6>(w, c, stride, kc, a),
-                        5 => tile_avx2::<5>(w, c, stride, kc, a),
-                        4 => tile_avx2::<4>(w, c, stride, kc, a),
-                        3 => tile_avx2::<3>(w, c, stride, kc, a),
-                        2 => tile_avx2::<2>(w, c, stride, kc, a),
-                        _ => tile_avx2::<1>(w, c, stride, kc, a),
-                    }
-                }
-                continue;
-            }
-            tile_scalar(w, &col[i0..], stride, kc, &mut acc[i0..], rows);
-        }
-    }
+/// Row strides and loop bounds of one tile.
+#[derive(Clone, Copy)]
+struct Strides {
+    /// padded X row (one channel)
+    xs: usize,
+    /// Gaussian row (one tap)
+    wk: usize,
+    /// accumulator row (one output channel)
+    acc: usize,
+    cin: usize,
+    k: usize,
+    dil: usize,
 }
 
 /// Portable MR × NR tile (separate mul and add: `mul_add` is a libm call on x86 without FMA).
-fn tile_scalar(w: &[f32], col: &[f32], stride: usize, kc: usize, acc: &mut [f32], rows: usize) {
-    let mut a = [[0.0f32; NR]; MR];
-    for r in 0..kc {
-        let cv = &col[r * stride..r * stride + NR];
-        for (m, am) in a.iter_mut().enumerate().take(rows) {
-            let wv = w[r * MR + m];
-            for (ai, &ci) in am.iter_mut().zip(cv) {
-                *ai += wv * ci;
+fn tile_scalar(w: &[f32], b: &[f32], kv: &[f32], acc: &mut [f32], s: Strides, rows: usize) {
+    for kx in 0..s.k {
+        let mut t = [[0.0f32; NR]; MR];
+        for c in 0..s.cin {
+            let bv = &b[c * s.xs + kx * s.dil..c * s.xs + kx * s.dil + NR];
+            for (m, tm) in t.iter_mut().enumerate().take(rows) {
+                let wv = w[(kx * s.cin + c) * MR + m];
+                for (ti, &bi) in tm.iter_mut().zip(bv) {
+                    *ti += wv * bi;
+                }
             }
         }
-    }
-    for (m, am) in a.iter().enumerate().take(rows) {
-        for (d, v) in acc[m * stride..m * stride + NR].iter_mut().zip(am) {
-            *d += v;
+        let kr = &kv[kx * s.wk..kx * s.wk + NR];
+        for (m, tm) in t.iter().enumerate().take(rows) {
+            let a = &mut acc[m * s.acc..m * s.acc + NR];
+            for ((ai, &ti), &ki) in a.iter_mut().zip(tm).zip(kr) {
+                *ai += ki * ti;
+            }
         }
     }
 }
@@ -106,34 +149,37 @@ fn tile_scalar(w: &[f32], col: &[f32], stride: usize, kc: usize, acc: &mut [f32]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tile_avx2<const ROWS: usize>(
     w: &[f32],
-    col: &[f32],
-    stride: usize,
-    kc: usize,
+    b: &[f32],
+    kv: &[f32],
     acc: &mut [f32],
+    s: Strides,
 ) {
     use std::arch::x86_64::*;
-    let (wp, cp, ap) = (w.as_ptr(), col.as_ptr(), acc.as_mut_ptr());
-    let mut a = [[_mm256_setzero_ps(); NV]; ROWS];
-    for (m, am) in a.iter_mut().enumerate() {
-        for (v, av) in am.iter_mut().enumerate() {
-            *av = _mm256_loadu_ps(ap.add(m * stride + 8 * v));
-        }
-    }
-    for r in 0..kc {
-        let mut c = [_mm256_setzero_ps(); NV];
-        for (v, cv) in c.iter_mut().enumerate() {
-            *cv = _mm256_loadu_ps(cp.add(r * stride + 8 * v));
-        }
-        for (m, am) in a.iter_mut().enumerate() {
-            let wv = _mm256_broadcast_ss(&*wp.add(r * MR + m));
-            for (av, &cv) in am.iter_mut().zip(&c) {
-                *av = _mm256_fmadd_ps(wv, cv, *av);
+    let (wp, ap) = (w.as_ptr(), acc.as_mut_ptr());
+    for kx in 0..s.k {
+        let (bp, wq) = (b.as_ptr().add(kx * s.dil), wp.add(kx * s.cin * MR));
+        let mut t = [[_mm256_setzero_ps(); NV]; ROWS];
+        for c in 0..s.cin {
+            let mut x = [_mm256_setzero_ps(); NV];
+            for (v, xv) in x.iter_mut().enumerate() {
+                *xv = _mm256_loadu_ps(bp.add(c * s.xs + 8 * v));
+            }
+            for (m, tm) in t.iter_mut().enumerate() {
+                let wv = _mm256_broadcast_ss(&*wq.add(c * MR + m));
+                for (tv, &xv) in tm.iter_mut().zip(&x) {
+                    *tv = _mm256_fmadd_ps(wv, xv, *tv);
+                }
             }
         }
-    }
-    for (m, am) in a.iter().enumerate() {
-        for (v, av) in am.iter().enumerate() {
-            _mm256_storeu_ps(ap.add(m * stride + 8 * v), *av);
+        let kp = kv.as_ptr().add(kx * s.wk);
+        for (m, tm) in t.iter().enumerate() {
+            for (v, tv) in tm.iter().enumerate() {
+                let a = ap.add(m * s.acc + 8 * v);
+                _mm256_storeu_ps(
+                    a,
+                    _mm256_fmadd_ps(_mm256_loadu_ps(kp.add(8 * v)), *tv, _mm256_loadu_ps(a)),
+                );
+            }
         }
     }
 }
