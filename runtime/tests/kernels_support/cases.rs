@@ -128,8 +128,9 @@ pub fn pac(rng: &mut Rng, seed: u64) -> Case {
     }
 }
 
-/// PAC at the sizes the blocked kernel splits: several input-channel chunks and output panels
-/// with a tail, rows wider than one pixel block and not a multiple of the micro-tile.
+/// PAC at the sizes the blocked kernel splits: several output panels with a tail, rows wider
+/// than one pixel block and not a multiple of the micro-tile, kernel rows above and below the
+/// image.
 pub fn pac_wide(rng: &mut Rng, seed: u64) -> Case {
     let (h, w) = (
         rng.range(1, 12),
