@@ -8,7 +8,7 @@
 //! milliseconds, the ratio, and the *effective* GFLOP/s — the direct convolution's count,
 //! 2·27·cin·cout (2-D: 2·9·cin·cout) flops per output voxel, over the measured time (Winograd does 3.375× fewer
 //! multiplications, 2.25× in 2-D, so it can exceed the FMA peak) — also as % of the machine's FMA peak
-//! (`DAFC_PEAK_GFLOPS`, default 47). `DAFC_WINO_BIG=1` adds the 32→32 96×128×256 volume.
+//! (`DAFC_PEAK_GFLOPS`, default 94, measured at 2 threads on a quiet machine by the `kernels` bench). `DAFC_WINO_BIG=1` adds the 32→32 96×128×256 volume.
 //! Without `--bench` (`cargo test --benches`) only a tiny smoke shape runs.
 //!
 //! Each shape also prints the largest difference between the two outputs (a sanity check on
@@ -133,7 +133,7 @@ fn main() {
     let peak = std::env::var("DAFC_PEAK_GFLOPS")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(47.0f64);
+        .unwrap_or(94.0f64);
     let sh = |name, cin, cout, d, h, w| Shape {
         name,
         cin,
