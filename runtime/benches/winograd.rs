@@ -8,7 +8,8 @@
 //! milliseconds, the ratio, and the *effective* GFLOP/s — the direct convolution's count,
 //! 2·27·cin·cout (2-D: 2·9·cin·cout) flops per output voxel, over the measured time (Winograd does 3.375× fewer
 //! multiplications, 2.25× in 2-D, so it can exceed the FMA peak) — also as % of the machine's FMA peak
-//! (`DAFC_PEAK_GFLOPS`, default 94, measured at 2 threads on a quiet machine by the `kernels` bench). `DAFC_WINO_BIG=1` adds the 32→32 96×128×256 volume.
+//! (`DAFC_PEAK_GFLOPS`, default 94: the `kernels` bench's probe at 2 threads, quiet machine).
+//! `DAFC_WINO_BIG=1` adds the 32→32 96×128×256 volume.
 //! Without `--bench` (`cargo test --benches`) only a tiny smoke shape runs.
 //!
 //! Each shape also prints the largest difference between the two outputs (a sanity check on
