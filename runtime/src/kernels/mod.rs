@@ -1,4 +1,5 @@
-//! The optimized kernels, one file per op, behind one entry point: [`run`] / [`run_into`].
+//! The optimized kernels, one module per op (a file, or a folder of parts), behind one entry
+//! point: [`run`] / [`run_into`].
 //!
 //! Shapes are validated with the op contract ([`dafc_ops::DafOp::infer_shape`]) before any kernel
 //! runs, so a kernel may index without re-checking. Kernels take plain slices, shapes and
@@ -9,7 +10,7 @@
 //! |---|---|---|
 //! | `SemiGlobalAggregation` | [`sga`] | yes (same order, separate mul and add) |
 //! | `LocalGuidedAggregation` | [`lga`] | yes (same order, separate mul and add) |
-//! | `PixelAdaptiveConv` | [`pac`] | no: FMA GEMM; the Gaussian kernel itself is bit-exact |
+//! | `PixelAdaptiveConv` | [`pac`] | no: per-tap FMA GEMMs; the Gaussian kernel itself is bit-exact |
 //! | `DynamicLocalFilter` | [`dfn`] | no: FMA, same tap order |
 //! | `SegAwareBilateralFilter` | [`sabf`] | no: normalised weights (bit-exact) applied with FMA |
 //! | `Correlation1D` | [`corr1d`] | no: FMA, same channel order |
