@@ -62,9 +62,12 @@ fn default_inputs(s: &Session) -> Result<Vec<NamedTensor>> {
 }
 
 pub fn run(a: CheckArgs) -> Result<i32> {
-    let model = crate::onnx::read::read(&a.model)?;
-    let tract = Session::load(
-        &a.model,
+    let label = a.model.display().to_string();
+    let bytes = crate::onnx::read::read_bytes(&a.model)?;
+    let model = crate::onnx::read::parse(&bytes, &label)?;
+    let tract = Session::from_bytes(
+        &bytes,
+        &label,
         session_options(RuntimeArg::Tract, a.threads, a.no_rewrite),
     )?;
     let inputs = if a.inputs.is_empty() {
@@ -81,15 +84,16 @@ pub fn run(a: CheckArgs) -> Result<i32> {
     }];
     outcomes.push(Outcome {
         label: "onnxruntime+dafc",
-        result: Session::load(
-            &a.model,
+        result: Session::from_bytes(
+            &bytes,
+            &label,
             session_options(RuntimeArg::Ort, a.threads, a.no_rewrite),
         )
         .and_then(|s| first(s, inputs.clone())),
     });
     outcomes.push(Outcome {
         label: "onnxruntime (function bodies)",
-        result: run_bodies_only(&a.model, &model, inputs.clone()),
+        result: run_bodies_only((&bytes, &label), &model, inputs.clone()),
     });
 
     let mut failed = false;
@@ -163,7 +167,7 @@ fn first(mut s: Session, inputs: Vec<NamedTensor>) -> Result<Vec<f32>> {
 
 /// onnxruntime without dafc's kernels: only possible if the model carries function bodies.
 fn run_bodies_only(
-    model: &std::path::Path,
+    (bytes, label): (&[u8], &str),
     m: &onnx_protobuf::ModelProto,
     inputs: Vec<NamedTensor>,
 ) -> Result<Vec<f32>> {
@@ -175,5 +179,5 @@ fn run_bodies_only(
         backend: dafc_runtime::Backend::OrtFunctionBodies,
         ..Default::default()
     };
-    first(Session::load(model, opts)?, inputs)
+    first(Session::from_bytes(bytes, label, opts)?, inputs)
 }

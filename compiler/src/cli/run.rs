@@ -137,11 +137,12 @@ fn run_generic(a: &RunArgs, opts: SessionOptions) -> Result<i32> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let label = a.model.display().to_string();
     let arrays = read_arrays(&a.inputs)?;
-    let model = read::read(&a.model)?;
+    let bytes = read::read_bytes(&a.model)?;
+    let model = read::parse(&bytes, &label)?;
     let inputs = to_inputs(arrays, &model)?;
     check_size_rule(&model, &label, &inputs)?;
     let t0 = Instant::now();
-    let mut s = Session::load(&a.model, opts)?;
+    let mut s = Session::from_bytes(&bytes, &label, opts)?;
     let t_load = t0.elapsed();
     let t1 = Instant::now();
     let outs = s.run(inputs)?;
@@ -183,7 +184,9 @@ fn size_rule(m: &ModelProto) -> (usize, usize) {
 
 fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> Result<i32> {
     let t0 = Instant::now();
-    let model = read::read(&a.model)?;
+    let label = a.model.display().to_string();
+    let bytes = read::read_bytes(&a.model)?;
+    let model = read::parse(&bytes, &label)?;
     let l = image::read_rgb(left)?;
     let r = image::read_rgb(right)?;
     if (l.height, l.width) != (r.height, r.width) {
@@ -197,7 +200,7 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
             r.width
         );
     }
-    let mut s = Session::load(&a.model, opts)?;
+    let mut s = Session::from_bytes(&bytes, &label, opts)?;
     let shape = s
         .inputs()
         .first()

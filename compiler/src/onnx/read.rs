@@ -69,11 +69,15 @@ pub enum ReadError {
 
 /// Read and check an ONNX model; a file that is not one is an error naming it.
 pub fn read(path: &Path) -> Result<ModelProto, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+    parse(&read_bytes(path)?, &path.display().to_string())
+}
+
+/// The bytes of the file at `path` (for [`parse`] and a runtime session from one read).
+pub fn read_bytes(path: &Path) -> Result<Vec<u8>, ReadError> {
+    std::fs::read(path).map_err(|source| ReadError::Io {
         path: path.display().to_string(),
         source,
-    })?;
-    parse(&bytes, &path.display().to_string())
+    })
 }
 
 /// Decode ONNX bytes and [`validate`] them; `label` names them in errors.
