@@ -2,9 +2,9 @@
 
 use super::args::BenchArgs;
 use super::run::session_options;
+use super::synthetic::fixed_shape_inputs;
 use anyhow::{bail, Context, Result};
-use dafc_ops::{Dim, DimLike};
-use dafc_runtime::{NamedTensor, Profile, Session};
+use dafc_runtime::{Profile, Session};
 use serde_json::json;
 use std::time::Instant;
 
@@ -14,28 +14,6 @@ pub fn peak_rss_mib() -> Option<f64> {
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
-}
-
-/// Deterministic inputs of the model's declared (fixed) shapes.
-fn inputs_of(s: &Session) -> Result<Vec<NamedTensor>> {
-    let mut inputs = Vec::new();
-    for i in s.inputs() {
-        let Some(shape) = &i.shape else {
-            bail!("input {} has no shape", i.name)
-        };
-        let dims: Option<Vec<usize>> = shape.iter().map(Dim::as_known).collect();
-        let Some(dims) = dims else {
-            bail!(
-                "input {} has a symbolic shape {:?}: bench a fixed-size export",
-                i.name,
-                shape
-            )
-        };
-        let n: usize = dims.iter().product();
-        let data = (0..n).map(|k| ((k % 97) as f32 / 48.5) - 1.0).collect();
-        inputs.push((i.name.clone(), dims, data));
-    }
-    Ok(inputs)
 }
 
 /// The `q`-quantile of sorted `times` (nearest rank).
@@ -72,7 +50,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     let t0 = Instant::now();
     let mut s = Session::load(&a.model, opts)?;
     let load = t0.elapsed().as_secs_f64();
-    let inputs = inputs_of(&s)?;
+    let inputs = fixed_shape_inputs(&s, "bench a fixed-size export")?;
     let tw = Instant::now();
     s.run(inputs.clone())?;
     let warm = tw.elapsed().as_secs_f64();

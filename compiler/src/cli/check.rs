@@ -3,8 +3,8 @@
 
 use super::args::{CheckArgs, RuntimeArg};
 use super::run::{check_size_rule, read_inputs, session_options};
+use super::synthetic::fixed_shape_inputs;
 use anyhow::{bail, Context, Result};
-use dafc_ops::Dim;
 use dafc_runtime::{NamedTensor, Session};
 
 struct Outcome {
@@ -25,42 +25,6 @@ fn diff(a: &[f32], b: &[f32]) -> Option<(f32, f64)> {
     })
 }
 
-/// Random stereo-like inputs for each graph input (fixed seed), when none are given.
-fn default_inputs(s: &Session) -> Result<Vec<NamedTensor>> {
-    s.inputs()
-        .iter()
-        .map(|i| {
-            let shape: Vec<usize> = i
-                .shape
-                .as_ref()
-                .map(|d| {
-                    d.iter()
-                        .map(|d| {
-                            if let Dim::Known(n) = d {
-                                Ok(*n)
-                            } else {
-                                bail!("input {} has a symbolic shape: give --input", i.name)
-                            }
-                        })
-                        .collect::<Result<_>>()
-                })
-                .transpose()?
-                .unwrap_or_default();
-            let n: usize = shape.iter().product();
-            let mut state = 0x2545_f491_4f6c_dd1du64;
-            let data = (0..n)
-                .map(|_| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-                })
-                .collect();
-            Ok((i.name.clone(), shape, data))
-        })
-        .collect()
-}
-
 pub fn run(a: CheckArgs) -> Result<i32> {
     let label = a.model.display().to_string();
     let bytes = crate::onnx::read::read_bytes(&a.model)?;
@@ -71,7 +35,7 @@ pub fn run(a: CheckArgs) -> Result<i32> {
         session_options(RuntimeArg::Tract, a.threads, a.no_rewrite),
     )?;
     let inputs = if a.inputs.is_empty() {
-        default_inputs(&tract)?
+        fixed_shape_inputs(&tract, "give --input NAME=FILE.npy")?
     } else {
         read_inputs(&a.inputs, &model)?
     };

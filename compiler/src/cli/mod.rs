@@ -13,6 +13,7 @@ mod list;
 mod optimize;
 mod run;
 mod stereo;
+mod synthetic;
 
 use clap::Parser;
 
