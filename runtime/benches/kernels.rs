@@ -12,7 +12,8 @@
 //! Roofline: measured in the same run with `scripts/roofline` (STREAM triad on 2 threads, FMA
 //! peak, and mul+add peak — the bound of the bit-exact SGA/LGA kernels, which cannot use FMA),
 //! once before and once after the kernels; the table uses the better of the two. Override
-//! with `DAFC_TRIAD_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`.
+//! with `DAFC_TRIAD_GBS`, `DAFC_WRITE_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`. The
+//! cost volume, which only streams its output, is bounded by the streaming-write bandwidth.
 
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
@@ -44,6 +45,9 @@ struct Bench {
     flops: f64,
     /// true if the kernel is FMA-free by design (SGA/LGA keep the reference's mul+add order)
     muladd: bool,
+    /// true if the kernel only streams a volume out (the cost volume): its memory bound is the
+    /// streaming-write bandwidth, not the triad's mix of reads and writes
+    write_bound: bool,
     note: &'static str,
 }
 
@@ -94,6 +98,7 @@ fn sga(
         small,
         scale: c as f64 / c_small as f64,
         muladd: true,
+        write_bound: false,
         note: "ref on fewer channels",
     }
 }
@@ -154,6 +159,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: h as f64 / hs as f64,
             muladd: true,
+            write_bound: false,
             note: "ref on fewer rows",
         });
     }
@@ -184,6 +190,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: (d * h) as f64 / (ds * hs) as f64,
             muladd: false,
+            write_bound: false,
             note: "ref on 2 slices x 16 rows",
         });
     }
@@ -213,6 +220,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: h as f64 / hs as f64,
             muladd: false,
+            write_bound: false,
             note: "ref on fewer rows",
         });
         let f = s(64, 4);
@@ -242,6 +250,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: h as f64 / hs8 as f64,
             muladd: false,
+            write_bound: false,
             note: "ref on fewer rows",
         });
     }
@@ -269,6 +278,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: 1.0,
             muladd: false,
+            write_bound: false,
             note: "ref at the full shape",
         });
         let c = s(32, 3);
@@ -292,6 +302,7 @@ fn benches(full_size: bool) -> Vec<Bench> {
             small,
             scale: 1.0,
             muladd: false,
+            write_bound: true,
             note: "ref at the full shape",
         });
     }
@@ -309,17 +320,17 @@ fn env_f64(name: &str, default: f64) -> f64 {
 fn main() {
     let full_size = std::env::args().any(|a| a == "--bench");
     let probe = || {
-        (
+        if !full_size {
+            return [f64::NAN; 4];
+        }
+        [
             roofline::triad(2),
+            roofline::stream_write(2),
             roofline::flops(2, false),
             roofline::flops(2, true),
-        )
+        ]
     };
-    let before = if full_size {
-        probe()
-    } else {
-        (f64::NAN, f64::NAN, f64::NAN)
-    };
+    let before = probe();
     let mut c = Criterion::default()
         .sample_size(10)
         .warm_up_time(Duration::from_millis(300))
@@ -342,23 +353,47 @@ fn main() {
         return;
     }
     let after = probe();
-    println!("\nroofline probe before: {:.1} GB/s triad, {:.1} GFLOP/s FMA, {:.1} GFLOP/s mul+add (2 threads)", before.0, before.1, before.2);
-    println!("roofline probe after:  {:.1} GB/s triad, {:.1} GFLOP/s FMA, {:.1} GFLOP/s mul+add (2 threads)", after.0, after.1, after.2);
-    let (bw, fma, muladd) = (
-        env_f64("DAFC_TRIAD_GBS", before.0.max(after.0)),
-        env_f64("DAFC_PEAK_GFLOPS", before.1.max(after.1)),
-        env_f64("DAFC_MULADD_GFLOPS", before.2.max(after.2)),
+    let show = |p: [f64; 4]| {
+        format!(
+            "{:.1} GB/s triad, {:.1} GB/s streaming write, {:.1} GFLOP/s FMA, {:.1} GFLOP/s mul+add (2 threads)",
+            p[0], p[1], p[2], p[3]
+        )
+    };
+    println!("\nroofline probe before: {}", show(before));
+    println!("roofline probe after:  {}", show(after));
+    let best = |i: usize| before[i].max(after[i]);
+    let (bw, wbw, fma, muladd) = (
+        env_f64("DAFC_TRIAD_GBS", best(0)),
+        env_f64("DAFC_WRITE_GBS", best(1)),
+        env_f64("DAFC_PEAK_GFLOPS", best(2)),
+        env_f64("DAFC_MULADD_GFLOPS", best(3)),
     );
-    println!("roofline used: {bw:.1} GB/s, {fma:.1} GFLOP/s FMA, {muladd:.1} GFLOP/s mul+add");
-    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | % of roofline | reference measured |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---|");
+    println!(
+        "roofline used: {bw:.1} GB/s triad, {wbw:.1} GB/s streaming write, {fma:.1} GFLOP/s FMA, {muladd:.1} GFLOP/s mul+add"
+    );
+    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | reference measured |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---|");
     for b in &all {
         let t = median(&format!("{}/optimized_2t", b.name));
         let r = median(&format!("{}/reference", b.name)) * b.scale;
-        let peak = if b.muladd { muladd } else { fma };
-        let bound = (b.bytes / (bw * 1e9)).max(b.flops / (peak * 1e9));
+        let (peak, peak_name) = if b.muladd {
+            (muladd, "mul+add")
+        } else {
+            (fma, "FMA")
+        };
+        let (band, band_name) = if b.write_bound {
+            (wbw, "streaming write")
+        } else {
+            (bw, "triad")
+        };
+        let (mem, compute) = (b.bytes / (band * 1e9), b.flops / (peak * 1e9));
+        let (bound, by) = if mem >= compute {
+            (mem, band_name)
+        } else {
+            (compute, peak_name)
+        };
         println!(
-            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {:.0}% | {} |",
+            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {by} | {:.0}% | {} |",
             b.name,
             t * 1e3,
             r * 1e3,

@@ -4,7 +4,9 @@
 //! - STREAM triad `a = b + s*c` on 2 threads over 3×64 MiB arrays (counts 3 streams, 12 B/element;
 //!   write-allocate traffic is NOT counted, as in STREAM);
 //! - FMA peak: 2 threads × independent chains of 8-wide FMAs (2 flops per lane);
-//! - mul+add peak: the same with separate vmulps/vaddps (the SGA/LGA bit-exact kernels' bound).
+//! - mul+add peak: the same with separate vmulps/vaddps (the SGA/LGA bit-exact kernels' bound);
+//! - streaming write: 2 threads filling 96 MiB with non-temporal stores (the bound of a kernel
+//!   that only writes a volume far larger than the caches, as the concat cost volume does).
 use std::time::Instant;
 
 #[cfg(target_arch = "x86_64")]
@@ -89,12 +91,57 @@ pub fn triad(threads: usize) -> f64 {
     best
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn stream_fill(a: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let p = a.as_mut_ptr();
+    let head = p.align_offset(32).min(a.len());
+    let body = (a.len() - head) / 8 * 8;
+    let v = _mm256_set1_ps(1.0);
+    for i in (head..head + body).step_by(8) {
+        _mm256_stream_ps(p.add(i), v);
+    }
+    _mm_sfence();
+    a[..head].fill(1.0);
+    a[head + body..].fill(1.0);
+}
+
+/// Best-of-10 GB/s of `threads` threads writing 96 MiB with streaming (non-temporal) stores
+/// (plain stores without AVX).
+pub fn stream_write(threads: usize) -> f64 {
+    let n = 24 << 20;
+    let mut a = vec![0f32; n];
+    let chunk = n / threads;
+    let mut best = 0f64;
+    for _ in 0..10 {
+        let t = Instant::now();
+        std::thread::scope(|s| {
+            for a in a.chunks_mut(chunk) {
+                s.spawn(move || {
+                    #[cfg(target_arch = "x86_64")]
+                    if is_x86_feature_detected!("avx") {
+                        // SAFETY: AVX was detected.
+                        unsafe { stream_fill(a) };
+                        return;
+                    }
+                    a.fill(1.0);
+                });
+            }
+        });
+        best = best.max((n * 4) as f64 / t.elapsed().as_secs_f64() / 1e9);
+    }
+    std::hint::black_box(&a);
+    best
+}
+
 #[allow(dead_code)]
 fn main() {
     for th in [1, 2] {
         println!(
-            "threads {th}: triad {:.1} GB/s, FMA peak {:.1} GFLOP/s, mul+add peak {:.1} GFLOP/s",
+            "threads {th}: triad {:.1} GB/s, streaming write {:.1} GB/s, FMA peak {:.1} GFLOP/s, mul+add peak {:.1} GFLOP/s",
             triad(th),
+            stream_write(th),
             flops(th, false),
             flops(th, true)
         );

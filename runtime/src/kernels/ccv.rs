@@ -4,11 +4,39 @@
 //! Work items are output planes (n, channel, d), each written once, front to back; the inputs (a
 //! few MB) stay in cache while the volume streams out. On x86_64 the volume is written with
 //! non-temporal stores: it is far larger than the caches and is not read back by this op, so
-//! streaming it past the caches saves the read-for-ownership of every output line.
+//! streaming it past the caches saves the read-for-ownership of every output line. Every
+//! 32-byte-aligned chunk of a plane is one streaming store, its value assembled in a register
+//! (zeros, a shifted load of the source row, or a lane-by-lane mix where a chunk straddles the
+//! zero border or a row end): mixing plain stores into lines that streaming stores also write
+//! (the unaligned ends of every shifted row) costs those lines a read and two partial writes.
 
 use super::pool;
 use super::simd;
 use super::Threads;
+
+/// The source of one output plane: the input plane it copies and how its rows are shifted.
+#[derive(Clone, Copy)]
+struct Plane<'a> {
+    src: &'a [f32],
+    w: usize,
+    /// columns x < zeros are 0 in every row
+    zeros: usize,
+    /// output column x reads source column x − shift (shift = d for the right half, else 0)
+    shift: usize,
+}
+
+impl Plane<'_> {
+    /// Output element i of the plane (row-major).
+    #[inline(always)]
+    fn at(&self, i: usize) -> f32 {
+        let (y, x) = (i / self.w, i % self.w);
+        if x < self.zeros {
+            0.0
+        } else {
+            self.src[y * self.w + x - self.shift]
+        }
+    }
+}
 
 /// `shape` = [N,C,H,W] of `l` and `r`; `out` [N,2C,D,H,W].
 pub fn run(
@@ -22,6 +50,7 @@ pub fn run(
 ) {
     let (c, h, w) = (shape[1], shape[2], shape[3]);
     let hw = h * w;
+    let stream = simd::avx2_fma();
     pool::for_each_chunk(
         threads,
         out,
@@ -33,108 +62,70 @@ pub fn run(
             let (ni, cc) = (ch / (2 * c), ch % (2 * c));
             let right = cc >= c;
             let src = (ni * c + cc % c) * hw;
-            let s = if right {
-                &r[src..src + hw]
-            } else {
-                &l[src..src + hw]
-            };
             let z = d.min(w); // columns x < d
-            let mut put = Writer::new(o);
-            if !right && !mask_left {
-                put.copy(s);
-            } else {
-                for y in 0..h {
-                    let srow = &s[y * w..y * w + w];
-                    put.zeros(z);
-                    put.copy(if right { &srow[..w - z] } else { &srow[z..] });
-                }
+            let p = Plane {
+                src: if right {
+                    &r[src..src + hw]
+                } else {
+                    &l[src..src + hw]
+                },
+                w,
+                zeros: if right || mask_left { z } else { 0 },
+                shift: if right { z } else { 0 },
+            };
+            #[cfg(target_arch = "x86_64")]
+            if stream {
+                // SAFETY: AVX2 present (checked once above).
+                unsafe { write_streaming(&p, o) };
+                return;
             }
-            put.finish();
+            let _ = stream;
+            for (i, v) in o.iter_mut().enumerate() {
+                *v = p.at(i);
+            }
         },
     );
 }
 
-/// Sequential writer of one output plane: plain stores, or streaming stores on AVX machines.
-struct Writer<'a> {
-    out: &'a mut [f32],
-    pos: usize,
-    stream: bool,
-}
-
-impl<'a> Writer<'a> {
-    fn new(out: &'a mut [f32]) -> Self {
-        Writer {
-            out,
-            pos: 0,
-            stream: simd::avx2_fma(),
-        }
-    }
-
-    fn copy(&mut self, src: &[f32]) {
-        let dst = &mut self.out[self.pos..self.pos + src.len()];
-        self.pos += src.len();
-        #[cfg(target_arch = "x86_64")]
-        if self.stream {
-            // SAFETY: AVX present; `dst` and `src` have the same length.
-            unsafe { stream(dst, Some(src)) };
-            return;
-        }
-        dst.copy_from_slice(src);
-    }
-
-    fn zeros(&mut self, n: usize) {
-        let dst = &mut self.out[self.pos..self.pos + n];
-        self.pos += n;
-        #[cfg(target_arch = "x86_64")]
-        if self.stream {
-            // SAFETY: AVX present.
-            unsafe { stream(dst, None) };
-            return;
-        }
-        dst.fill(0.0);
-    }
-
-    fn finish(self) {
-        debug_assert_eq!(self.pos, self.out.len());
-        #[cfg(target_arch = "x86_64")]
-        if self.stream {
-            // Streaming stores are weakly ordered: fence before the plane is handed back.
-            // SAFETY: SSE is part of x86_64.
-            unsafe { std::arch::x86_64::_mm_sfence() };
-        }
-    }
-}
-
-/// `dst = src` (or 0) with aligned 32-byte streaming stores for the aligned middle part.
+/// One plane with a streaming store per aligned 8-float chunk (module doc); the few elements
+/// before the first and after the last aligned chunk with plain stores.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn stream(dst: &mut [f32], src: Option<&[f32]>) {
+unsafe fn write_streaming(p: &Plane, out: &mut [f32]) {
     use std::arch::x86_64::*;
-    let n = dst.len();
-    let val = |i: usize| src.map_or(0.0, |s| s[i]);
-    // elements before the first 32-byte boundary
-    let head = (dst.as_ptr().align_offset(32)).min(n);
-    for (i, d) in dst[..head].iter_mut().enumerate() {
-        *d = val(i);
-    }
+    let n = out.len();
+    assert!(p.src.len() >= n && p.w > 0 && p.shift <= p.zeros);
+    let head = out.as_ptr().align_offset(32).min(n);
     let body = (n - head) / 8 * 8;
-    let dp = dst.as_mut_ptr().add(head);
-    match src {
-        Some(s) => {
-            assert!(s.len() == n);
-            let sp = s.as_ptr().add(head);
-            for i in (0..body).step_by(8) {
-                _mm256_stream_ps(dp.add(i), _mm256_loadu_ps(sp.add(i)));
-            }
-        }
-        None => {
-            let z = _mm256_setzero_ps();
-            for i in (0..body).step_by(8) {
-                _mm256_stream_ps(dp.add(i), z);
-            }
+    for (i, v) in out[..head].iter_mut().enumerate() {
+        *v = p.at(i);
+    }
+    let op = out.as_mut_ptr();
+    let sp = p.src.as_ptr();
+    // (row, column) of element i, advanced without a division per chunk
+    let (mut y, mut x) = (head / p.w, head % p.w);
+    let mut i = head;
+    while i < head + body {
+        let v = if x + 8 <= p.w && x >= p.zeros {
+            // inside one row, all copied: source columns x − shift .. x − shift + 8
+            _mm256_loadu_ps(sp.add(y * p.w + x - p.shift))
+        } else if x + 8 <= p.w && x + 8 <= p.zeros {
+            _mm256_setzero_ps()
+        } else {
+            let lanes: [f32; 8] = std::array::from_fn(|k| p.at(i + k));
+            _mm256_loadu_ps(lanes.as_ptr())
+        };
+        _mm256_stream_ps(op.add(i), v);
+        i += 8;
+        x += 8;
+        while x >= p.w {
+            x -= p.w;
+            y += 1;
         }
     }
-    for (i, d) in dst.iter_mut().enumerate().skip(head + body) {
-        *d = val(i);
+    // Streaming stores are weakly ordered: fence before the plane is handed back.
+    _mm_sfence();
+    for (k, v) in out[head + body..].iter_mut().enumerate() {
+        *v = p.at(head + body + k);
     }
 }
