@@ -12,8 +12,9 @@
 //!    while it is gathered (unit-stride rows along w) into a zero-padded scratch, then on y row
 //!    by row, then on x (deinterleaving even and odd samples), into `V[p][c][tile]`;
 //! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
-//! 3. output transform ([`transform::output_zy`], [`transform::output_x`]) with bias and ReLU,
-//!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
+//! 3. output transform ([`transform::output_z`] into a scratch of 32 rows, then
+//!    [`transform::output_yx`]: the y and x steps fused with bias and ReLU), written straight to
+//!    the output, cropped at the edges (odd sizes compute a partial tile
 //!    on zero padding).
 //!
 //! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (their
@@ -134,7 +135,7 @@ impl WinogradConv3d {
                     16 * (2 * lp + 2),
                     2 * lp + 2,
                     32 * lp,
-                    16 * lp,
+                    0,
                 ])
             },
             |s, item| {
@@ -239,21 +240,25 @@ impl WinogradConv3d {
         let (x0, len) = (2 * b.tx0, (2 * b.len).min(w - 2 * b.tx0));
         for o in 0..self.cout {
             for r in 0..b.rows {
+                let y = 2 * (b.ty0 + r);
                 let m = &s.m[o * ts + r * lp..];
-                transform::output_zy(m, pstride, lp, &mut s.tmp, &mut s.q, avx);
-                for (oz, oy) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                    let (z, y) = (2 * b.tz + oz, 2 * (b.ty0 + r) + oy);
-                    if z >= d || y >= h {
+                transform::output_z(m, pstride, lp, &mut s.tmp, avx);
+                for oz in 0..2 {
+                    let z = 2 * b.tz + oz;
+                    if z >= d {
                         continue;
                     }
-                    let base = (oz * 2 + oy) * 4 * lp;
-                    let q = [0, 1, 2, 3].map(|px| &s.q[base + px * lp..base + (px + 1) * lp]);
                     let at = (((b.ni * self.cout + o) * d + z) * h + y) * w + x0;
-                    // SAFETY: output voxels (o, z, y, x0 .. x0 + len) of batch item ni belong to
-                    // this block's tiles only; blocks partition the tiles, so no other window
-                    // overlaps, and the window dies before `run_with` returns.
-                    let dst = unsafe { out.slice(at, len) };
-                    transform::output_x(q, dst, self.bias[o], self.relu, avx);
+                    // SAFETY: output voxels (o, z, y or y + 1, x0 .. x0 + len) of batch item ni
+                    // belong to this block's tiles only; blocks partition the tiles, so no
+                    // other window overlaps, the two rows are disjoint, and the windows die
+                    // before `run_with` returns.
+                    let (o0, o1) = unsafe {
+                        let o1 = (y + 1 < h).then(|| out.slice(at + w, len));
+                        (out.slice(at, len), o1)
+                    };
+                    let t = &s.tmp[oz * 16 * lp..];
+                    transform::output_yx(t, lp, o0, o1, self.bias[o], self.relu, avx);
                 }
             }
         }

@@ -127,7 +127,8 @@ unsafe fn input_y_avx2(patch: &mut [f32], pw: usize) {
 }
 
 /// The x step of the input transform for one row `s` (`2·lp + 2` samples, sample 0 at the x
-/// of tile 0 minus one): `v[px][j]` for the `lp` tiles (`lp` a multiple of 8).
+/// of tile 0 minus one): `v[px][lane(j)]` for the `lp` tiles (`lp` a multiple of 8; see
+/// [`lane`] for the order).
 #[inline]
 pub(super) fn input_x(s: &[f32], v: [&mut [f32]; 4], lp: usize, avx: bool) {
     assert!(s.len() >= 2 * lp + 2 && v.iter().all(|r| r.len() >= lp) && lp % 8 == 0);
@@ -153,13 +154,14 @@ unsafe fn input_x_avx2(s: &[f32], v: [&mut [f32]; 4], lp: usize) {
     use std::arch::x86_64::*;
     let sp = s.as_ptr();
     let [v0, v1, v2, v3] = v;
-    // Even and odd lanes of 16 consecutive samples, in order.
+    // Even and odd samples of 16 consecutive ones, within 128-bit halves: tiles 0 1 4 5 | 2 3 6 7
+    // (the [`lane`] order; putting them in order would take a cross-lane permute per vector,
+    // 3 µops on Zen 1, and the output steps undo this order with the interleave they need
+    // anyway).
     let split = |a: __m256, b: __m256| {
-        let ev = _mm256_shuffle_ps::<0b10_00_10_00>(a, b);
-        let od = _mm256_shuffle_ps::<0b11_01_11_01>(a, b);
         (
-            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(ev))),
-            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(od))),
+            _mm256_shuffle_ps::<0b10_00_10_00>(a, b),
+            _mm256_shuffle_ps::<0b11_01_11_01>(a, b),
         )
     };
     for j in (0..lp).step_by(8) {
@@ -179,71 +181,169 @@ unsafe fn input_x_avx2(s: &[f32], v: [&mut [f32]; 4], lp: usize) {
     }
 }
 
-/// The z and y steps of the output transform for one (output channel, tile row): `m` holds the
-/// 64 product rows (point `p` at `p·pstride`, `lp` long); `q` gets the 16 rows `(oz·2 + oy)·4 + px`
-/// (`tmp`: 32 rows of scratch).
+/// The z step of the output transform for one (output channel, tile row): `m` holds the 64
+/// product rows (point `p` at `p·pstride`, `lp` long); `tmp` gets the 32 rows
+/// `oz·16 + py·4 + px`.
 #[inline(always)]
-fn output_zy_generic(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32], q: &mut [f32]) {
+fn output_z_generic(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32]) {
     let row = |p: usize| &m[p * pstride..p * pstride + lp];
-    // z: tmp[(oz·16 + py·4 + px)] from m[(pz·16 + py·4 + px)]
+    let (t0, t1) = tmp.split_at_mut(16 * lp);
     for yx in 0..16 {
         let (m0, m1, m2, m3) = (row(yx), row(16 + yx), row(32 + yx), row(48 + yx));
-        let (t0, t1) = tmp.split_at_mut(16 * lp);
         let (t0, t1) = (&mut t0[yx * lp..][..lp], &mut t1[yx * lp..][..lp]);
         for k in 0..lp {
             t0[k] = m0[k] + m1[k] + m2[k];
             t1[k] = m1[k] - m2[k] - m3[k];
         }
     }
-    // y: q[(oz·2 + oy)·4 + px] from tmp[oz·16 + py·4 + px]
-    for oz in 0..2 {
+}
+
+#[inline]
+pub(super) fn output_z(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32], avx: bool) {
+    assert!(m.len() >= 63 * pstride + lp && tmp.len() >= 32 * lp);
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: AVX2+FMA were detected by the caller; the body is safe code.
+        unsafe { output_z_avx2(m, pstride, lp, tmp) };
+        return;
+    }
+    output_z_generic(m, pstride, lp, tmp);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn output_z_avx2(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32]) {
+    output_z_generic(m, pstride, lp, tmp);
+}
+
+/// The y and x steps of the output transform, bias and ReLU, fused: `t` holds the 16 rows
+/// `py·4 + px` (row `i` at `i·stride`; lanes of [`lane`] order, at least `out0.len()` / 2 rounded
+/// up to 8 long) of one output plane of a tile row; `out0` and `out1` are the cropped output
+/// rows `oy = 0` and `oy = 1` (`out1` None past the volume's edge, otherwise as long as `out0`).
+/// Computes `q[oy][px] = Aᵀ(t[·][px])`, then `out[oy][2j], out[oy][2j + 1] = Aᵀ(q[oy][·]) + bias`
+/// with the association of separate steps, without storing and reloading `q`.
+#[inline]
+pub(super) fn output_yx(
+    t: &[f32],
+    stride: usize,
+    out0: &mut [f32],
+    mut out1: Option<&mut [f32]>,
+    bias: f32,
+    relu: bool,
+    avx: bool,
+) {
+    let len = out0.len();
+    let half = len.div_ceil(2);
+    assert!(out1.as_ref().is_none_or(|o| o.len() == len));
+    assert!(len == 0 || t.len() >= 15 * stride + half.next_multiple_of(8));
+    let mut j0 = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: AVX2 present; groups of 8 tiles are read (rows `i·stride + j .. + 8` with
+        // j + 8 ≤ half) and written (16 outputs) only while 2j + 16 ≤ len, inside the lengths
+        // asserted above.
+        j0 = unsafe { output_yx_avx2(t, stride, out0, out1.as_deref_mut(), bias, relu) };
+    }
+    let act = |v: f32| if relu { v.max(0.0) } else { v };
+    for j in j0..half {
+        let k = lane(j, avx);
+        let r = |i: usize| t[i * stride + k];
+        let mut q = [[0.0f32; 4]; 2];
         for px in 0..4 {
-            let t = |py: usize| &tmp[(oz * 16 + py * 4 + px) * lp..][..lp];
-            let (a0, a1, a2, a3) = (t(0), t(1), t(2), t(3));
-            let (q0, q1) = q.split_at_mut((oz * 2 + 1) * 4 * lp);
-            let (q0, q1) = (
-                &mut q0[(oz * 8 + px) * lp..][..lp],
-                &mut q1[px * lp..][..lp],
-            );
-            for k in 0..lp {
-                q0[k] = a0[k] + a1[k] + a2[k];
-                q1[k] = a1[k] - a2[k] - a3[k];
+            let (a0, a1, a2, a3) = (r(px), r(4 + px), r(8 + px), r(12 + px));
+            q[0][px] = a0 + a1 + a2;
+            q[1][px] = a1 - a2 - a3;
+        }
+        let rows: [Option<&mut [f32]>; 2] = [Some(&mut *out0), out1.as_deref_mut()];
+        for (o, q) in rows.into_iter().zip(q) {
+            let Some(o) = o else { continue };
+            o[2 * j] = act(q[0] + q[1] + q[2] + bias);
+            if 2 * j + 1 < len {
+                o[2 * j + 1] = act(q[1] - q[2] - q[3] + bias);
             }
         }
     }
 }
 
-#[inline]
-pub(super) fn output_zy(
-    m: &[f32],
-    pstride: usize,
-    lp: usize,
-    tmp: &mut [f32],
-    q: &mut [f32],
-    avx: bool,
-) {
-    assert!(m.len() >= 63 * pstride + lp && tmp.len() >= 32 * lp && q.len() >= 16 * lp);
-    #[cfg(target_arch = "x86_64")]
-    if avx {
-        // SAFETY: AVX2+FMA were detected by the caller; the body is safe code.
-        unsafe { output_zy_avx2(m, pstride, lp, tmp, q) };
-        return;
-    }
-    output_zy_generic(m, pstride, lp, tmp, q);
-}
-
+/// The full groups of 8 tiles of [`output_yx`]; returns the first tile left for the scalar tail.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn output_zy_avx2(m: &[f32], pstride: usize, lp: usize, tmp: &mut [f32], q: &mut [f32]) {
-    output_zy_generic(m, pstride, lp, tmp, q);
+unsafe fn output_yx_avx2(
+    t: &[f32],
+    stride: usize,
+    out0: &mut [f32],
+    out1: Option<&mut [f32]>,
+    bias: f32,
+    relu: bool,
+) -> usize {
+    use std::arch::x86_64::*;
+    let tp = t.as_ptr();
+    let len = out0.len();
+    let o0 = out0.as_mut_ptr();
+    let o1 = out1.map(|o| o.as_mut_ptr());
+    let mut j = 0;
+    while 2 * j + 16 <= len {
+        let zero = _mm256_setzero_ps();
+        let mut q0 = [zero; 4];
+        let mut q1 = [zero; 4];
+        for px in 0..4 {
+            let a = |py: usize| _mm256_loadu_ps(tp.add((py * 4 + px) * stride + j));
+            let (a0, a1, a2, a3) = (a(0), a(1), a(2), a(3));
+            q0[px] = _mm256_add_ps(_mm256_add_ps(a0, a1), a2);
+            q1[px] = _mm256_sub_ps(_mm256_sub_ps(a1, a2), a3);
+        }
+        x_step_store(o0.add(2 * j), q0, bias, relu);
+        if let Some(o1) = o1 {
+            x_step_store(o1.add(2 * j), q1, bias, relu);
+        }
+        j += 8;
+    }
+    j
+}
+
+/// Where tile `j` of a row sits among the lanes: the AVX2 input transform leaves each group of
+/// 8 tiles in the order 0 1 4 5 2 3 6 7 (what `vshufps` of 16 samples gives, see
+/// [`input_x`]), which the GEMM does not care about and the AVX2 output steps undo for free;
+/// the portable path keeps the natural order. (The permutation is its own inverse.)
+#[inline(always)]
+pub(super) fn lane(j: usize, avx: bool) -> usize {
+    const P: [usize; 8] = [0, 1, 4, 5, 2, 3, 6, 7];
+    if avx && cfg!(target_arch = "x86_64") {
+        (j & !7) + P[j & 7]
+    } else {
+        j
+    }
+}
+
+/// The x step of the output transform for 8 tiles (lanes in [`lane`] order), bias and ReLU,
+/// into 16 consecutive outputs at `o`: `o[2j] = q0 + q1 + q2 + b`, `o[2j + 1] = q1 − q2 − q3 + b`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn x_step_store(o: *mut f32, q: [std::arch::x86_64::__m256; 4], bias: f32, relu: bool) {
+    use std::arch::x86_64::*;
+    let [a0, a1, a2, a3] = q;
+    let b = _mm256_set1_ps(bias);
+    // Same association as the scalar tails: ((a0 + a1) + a2) + b.
+    let mut y0 = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a0, a1), a2), b);
+    let mut y1 = _mm256_add_ps(_mm256_sub_ps(_mm256_sub_ps(a1, a2), a3), b);
+    if relu {
+        y0 = _mm256_max_ps(y0, _mm256_setzero_ps());
+        y1 = _mm256_max_ps(y1, _mm256_setzero_ps());
+    }
+    // Lanes hold tiles 0 1 4 5 | 2 3 6 7, so interleaving within 128-bit halves gives the
+    // outputs in order: lo = tiles 0 0 1 1 | 2 2 3 3, hi = tiles 4 4 5 5 | 6 6 7 7.
+    _mm256_storeu_ps(o, _mm256_unpacklo_ps(y0, y1));
+    _mm256_storeu_ps(o.add(8), _mm256_unpackhi_ps(y0, y1));
 }
 
 /// The x step of the output transform, bias and ReLU, into one cropped output row segment:
-/// `out[2j] = q0 + q1 + q2 + b`, `out[2j + 1] = q1 − q2 − q3 + b` for `2j + 1 < out.len()`.
+/// `out[2j] = q0 + q1 + q2 + b`, `out[2j + 1] = q1 − q2 − q3 + b` for `2j + 1 < out.len()`
+/// (tile j at [`lane`]`(j)` of the rows `q`).
 #[inline]
 pub(super) fn output_x(q: [&[f32]; 4], out: &mut [f32], bias: f32, relu: bool, avx: bool) {
     let half = out.len().div_ceil(2);
-    assert!(q.iter().all(|r| r.len() >= half));
+    assert!(q.iter().all(|r| r.len() >= half.next_multiple_of(8)));
     let act = |v: f32| if relu { v.max(0.0) } else { v };
     let [q0, q1, q2, q3] = q;
     let mut j0 = 0;
@@ -253,9 +353,10 @@ pub(super) fn output_x(q: [&[f32]; 4], out: &mut [f32], bias: f32, relu: bool, a
         j0 = unsafe { output_x_avx2(q, out, bias, relu) };
     }
     for j in j0..half {
-        out[2 * j] = act(q0[j] + q1[j] + q2[j] + bias);
+        let k = lane(j, avx);
+        out[2 * j] = act(q0[k] + q1[k] + q2[k] + bias);
         if 2 * j + 1 < out.len() {
-            out[2 * j + 1] = act(q1[j] - q2[j] - q3[j] + bias);
+            out[2 * j + 1] = act(q1[k] - q2[k] - q3[k] + bias);
         }
     }
 }
@@ -266,24 +367,12 @@ pub(super) fn output_x(q: [&[f32]; 4], out: &mut [f32], bias: f32, relu: bool, a
 unsafe fn output_x_avx2(q: [&[f32]; 4], out: &mut [f32], bias: f32, relu: bool) -> usize {
     use std::arch::x86_64::*;
     let [q0, q1, q2, q3] = q.map(|r| r.as_ptr());
-    let (b, zero) = (_mm256_set1_ps(bias), _mm256_setzero_ps());
     let op = out.as_mut_ptr();
     let mut j = 0;
     while 2 * j + 16 <= out.len() {
         let (a0, a1) = (_mm256_loadu_ps(q0.add(j)), _mm256_loadu_ps(q1.add(j)));
         let (a2, a3) = (_mm256_loadu_ps(q2.add(j)), _mm256_loadu_ps(q3.add(j)));
-        // Same association as the scalar tail: ((a0 + a1) + a2) + b.
-        let mut y0 = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(a0, a1), a2), b);
-        let mut y1 = _mm256_add_ps(_mm256_sub_ps(_mm256_sub_ps(a1, a2), a3), b);
-        if relu {
-            y0 = _mm256_max_ps(y0, zero);
-            y1 = _mm256_max_ps(y1, zero);
-        }
-        // Interleave: lo = y0₀ y1₀ y0₁ y1₁ | y0₄ y1₄ y0₅ y1₅, hi = y0₂ y1₂ y0₃ y1₃ | y0₆ …
-        let lo = _mm256_unpacklo_ps(y0, y1);
-        let hi = _mm256_unpackhi_ps(y0, y1);
-        _mm256_storeu_ps(op.add(2 * j), _mm256_permute2f128_ps::<0x20>(lo, hi));
-        _mm256_storeu_ps(op.add(2 * j + 8), _mm256_permute2f128_ps::<0x31>(lo, hi));
+        x_step_store(op.add(2 * j), [a0, a1, a2, a3], bias, relu);
         j += 8;
     }
     j
