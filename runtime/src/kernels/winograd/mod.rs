@@ -7,10 +7,10 @@
 //! `rows` tile rows of one tile plane, each up to `chunk` tiles long along x — sized so that the
 //! block's transformed input V (64 points × cin × tiles) and products M (64 × cout × tiles) take
 //! about [`grid::BLOCK_BYTES`]. Per block:
-//! 1. input transform ([`transform::input_z`], [`transform::input_y`], [`transform::input_x`]):
-//!    per input channel and tile row, the 4×4×(2·tiles + 2) input patch is transformed on z
-//!    while it is gathered (unit-stride rows along w) into a zero-padded scratch, then on y row
-//!    by row, then on x (deinterleaving even and odd samples), into `V[p][c][tile]`;
+//! 1. input transform ([`transform::input_zy`], [`transform::input_x`]): per input channel and
+//!    tile row, the 4×4×(2·tiles + 2) input patch is transformed on z and y while it is
+//!    gathered (unit-stride rows along w) into a zero-padded scratch, then on x
+//!    (deinterleaving even and odd samples), into `V[p][c][tile]`;
 //! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
 //! 3. output transform ([`transform::output_z`] into a scratch of 32 rows, then
 //!    [`transform::output_yx`]: the y and x steps fused with bias and ReLU), written straight to
@@ -197,31 +197,20 @@ impl WinogradConv3d {
             let xc = &x[(b.ni * self.cin + c) * d * h * w..][..d * h * w];
             for r in 0..b.rows {
                 let ty = b.ty0 + r;
-                // Patch row (pz·4 + iy) = Bᵀ along z of the four input rows (z, 2·ty − 1 + iy).
-                for iy in 0..4 {
+                // Patch row (pz·4 + py) = Bᵀ along z and y of the 4×4 input rows
+                // (z, y) = (2·tz − 1 + iz, 2·ty − 1 + iy), a zero row outside the volume.
+                let n = k1 - k0;
+                let row = |iy: usize, iz: usize| {
                     let y = (2 * ty + iy).wrapping_sub(1);
-                    let rows = [0, 1, 2, 3].map(|pz| (pz * 4 + iy) * pw);
-                    let dst = transform::rows4(&mut s.patch, rows, pw);
-                    if y >= h {
-                        dst.into_iter().for_each(|r| r.fill(0.0));
-                        continue;
+                    let z = (2 * b.tz + iz).wrapping_sub(1);
+                    if y < h && z < d {
+                        &xc[(z * h + y) * w + 2 * b.tx0 + k0 - 1..][..n]
+                    } else {
+                        &s.zero[..n]
                     }
-                    let src = [0, 1, 2, 3].map(|iz| {
-                        let z = (2 * b.tz + iz).wrapping_sub(1);
-                        if z < d {
-                            &xc[(z * h + y) * w + 2 * b.tx0 + k0 - 1..][..k1 - k0]
-                        } else {
-                            &s.zero[..k1 - k0]
-                        }
-                    });
-                    let dst = dst.map(|r| {
-                        r[..k0].fill(0.0);
-                        r[k1..].fill(0.0);
-                        &mut r[k0..k1]
-                    });
-                    transform::input_z(src, dst, avx);
-                }
-                transform::input_y(&mut s.patch, pw, avx);
+                };
+                let src = [0, 1, 2, 3].map(|iy| [row(iy, 0), row(iy, 1), row(iy, 2), row(iy, 3)]);
+                transform::input_zy(src, &mut s.patch, pw, k0, k1, avx);
                 for zy in 0..16 {
                     let start = [0, 1, 2, 3].map(|px| ((zy * 4 + px) * self.cin + c) * ts + r * lp);
                     let v = transform::rows4(&mut s.v, start, lp);

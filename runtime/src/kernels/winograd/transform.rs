@@ -50,21 +50,6 @@ pub(super) fn rows4(buf: &mut [f32], start: [usize; 4], len: usize) -> [&mut [f3
     [r0, r1, r2, r3]
 }
 
-/// `Bᵀ` in place along four rows (element-wise).
-#[inline(always)]
-fn bt_rows(r: [&mut [f32]; 4]) {
-    let [r0, r1, r2, r3] = r;
-    let n = r0.len();
-    let (r1, r2, r3) = (&mut r1[..n], &mut r2[..n], &mut r3[..n]);
-    for k in 0..n {
-        let (d0, d1, d2, d3) = (r0[k], r1[k], r2[k], r3[k]);
-        r0[k] = d0 - d2;
-        r1[k] = d1 + d2;
-        r2[k] = d2 - d1;
-        r3[k] = d1 - d3;
-    }
-}
-
 /// The z step of the input transform, fused with the gather: `dst[pz][k] = Bᵀ(src[·][k])`
 /// element-wise, `src` being the four input rows along z (a zero row outside the volume).
 #[inline(always)]
@@ -100,30 +85,97 @@ unsafe fn input_z_avx2(src: [&[f32]; 4], dst: [&mut [f32]; 4]) {
     input_z_generic(src, dst);
 }
 
-/// The y step of the input transform, in place on a patch of 16 rows `(pz·4 + iy)` of `pw`
-/// samples: afterwards row `(pz·4 + py)` holds `Bᵀ` applied on z and y.
+/// `Bᵀ` of four values (one axis of the input transform).
 #[inline(always)]
-fn input_y_generic(patch: &mut [f32], pw: usize) {
-    for pz in 0..4 {
-        bt_rows(rows4(patch, [0, 1, 2, 3].map(|r| (pz * 4 + r) * pw), pw));
-    }
+fn bt(d0: f32, d1: f32, d2: f32, d3: f32) -> [f32; 4] {
+    [d0 - d2, d1 + d2, d2 - d1, d1 - d3]
 }
 
+/// The z and y steps of the input transform, fused with the gather: `src[iy][iz]` are the 16
+/// input rows (at least `k1 − k0` samples each, a zero row outside the volume); patch row
+/// `pz·4 + py` (`pw` samples, 16 rows) gets `Bᵀ` along z, then along y, at samples `k0 .. k1`
+/// and zeros around them. One pass instead of a z pass and an in-place y pass over the 16
+/// rows: per 8 samples 24 loads and 16 stores rather than 32 and 32 (the same operations in
+/// the same order, so the same results).
 #[inline]
-pub(super) fn input_y(patch: &mut [f32], pw: usize, avx: bool) {
+pub(super) fn input_zy(
+    src: [[&[f32]; 4]; 4],
+    patch: &mut [f32],
+    pw: usize,
+    k0: usize,
+    k1: usize,
+    avx: bool,
+) {
+    let n = k1 - k0;
+    assert!(k0 <= k1 && k1 <= pw && patch.len() >= 16 * pw);
+    assert!(src.iter().flatten().all(|r| r.len() >= n));
+    for r in patch[..16 * pw].chunks_exact_mut(pw) {
+        r[..k0].fill(0.0);
+        r[k1..].fill(0.0);
+    }
+    let mut j0 = 0;
     #[cfg(target_arch = "x86_64")]
     if avx {
-        // SAFETY: AVX2+FMA were detected by the caller; the body is safe code.
-        unsafe { input_y_avx2(patch, pw) };
-        return;
+        // SAFETY: AVX2 present; reads src rows and writes patch rows at k0 + (0..n) only, as
+        // asserted above.
+        j0 = unsafe { input_zy_avx2(&src, patch, pw, k0, n) };
     }
-    input_y_generic(patch, pw);
+    for k in j0..n {
+        let t = src.map(|r| bt(r[0][k], r[1][k], r[2][k], r[3][k]));
+        for pz in 0..4 {
+            let q = bt(t[0][pz], t[1][pz], t[2][pz], t[3][pz]);
+            for (py, q) in q.into_iter().enumerate() {
+                patch[(pz * 4 + py) * pw + k0 + k] = q;
+            }
+        }
+    }
 }
 
+/// The full groups of 8 samples of [`input_zy`]; returns the first sample left for the tail.
+/// Two passes per group (pz ∈ {1, 2}, which need input rows iz = 1, 2, then pz ∈ {0, 3}) keep
+/// 8 partial rows in registers instead of 16 plus temporaries.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn input_y_avx2(patch: &mut [f32], pw: usize) {
-    input_y_generic(patch, pw);
+unsafe fn input_zy_avx2(
+    src: &[[&[f32]; 4]; 4],
+    patch: &mut [f32],
+    pw: usize,
+    k0: usize,
+    n: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    let sp = src.map(|r| r.map(|r| r.as_ptr()));
+    let dp = patch.as_mut_ptr().add(k0);
+    let store_bt = |row0: usize, t: [__m256; 4], k: usize| {
+        let [d0, d1, d2, d3] = t;
+        _mm256_storeu_ps(dp.add(row0 * pw + k), _mm256_sub_ps(d0, d2));
+        _mm256_storeu_ps(dp.add((row0 + 1) * pw + k), _mm256_add_ps(d1, d2));
+        _mm256_storeu_ps(dp.add((row0 + 2) * pw + k), _mm256_sub_ps(d2, d1));
+        _mm256_storeu_ps(dp.add((row0 + 3) * pw + k), _mm256_sub_ps(d1, d3));
+    };
+    let zero = _mm256_setzero_ps();
+    let mut k = 0;
+    while k + 8 <= n {
+        let (mut t1, mut t2) = ([zero; 4], [zero; 4]);
+        for iy in 0..4 {
+            let d1 = _mm256_loadu_ps(sp[iy][1].add(k));
+            let d2 = _mm256_loadu_ps(sp[iy][2].add(k));
+            t1[iy] = _mm256_add_ps(d1, d2);
+            t2[iy] = _mm256_sub_ps(d2, d1);
+        }
+        store_bt(4, t1, k);
+        store_bt(8, t2, k);
+        let (mut t0, mut t3) = ([zero; 4], [zero; 4]);
+        for iy in 0..4 {
+            let d = |iz: usize| _mm256_loadu_ps(sp[iy][iz].add(k));
+            t0[iy] = _mm256_sub_ps(d(0), d(2));
+            t3[iy] = _mm256_sub_ps(d(1), d(3));
+        }
+        store_bt(0, t0, k);
+        store_bt(12, t3, k);
+        k += 8;
+    }
+    k
 }
 
 /// The x step of the input transform for one row `s` (`2·lp + 2` samples, sample 0 at the x
