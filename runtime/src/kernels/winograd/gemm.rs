@@ -60,14 +60,19 @@ pub(super) fn block(
         for t in 0..panels {
             let u = &u[t * cin * MR..(t + 1) * cin * MR];
             let rows = MR.min(cout - t * MR);
-            for t0 in (0..ts).step_by(NR) {
-                let nr = NR.min(ts - t0);
+            // A panel of ≤ 2 rows (the last one of a cout of 6k + 1 or 6k + 2, e.g. 32) takes
+            // 32 tiles per micro-tile: with 16, its 2–4 accumulator chains leave the FMA pipes
+            // waiting on the FMA latency (5 cycles on Zen 1) instead of ≥ 6 chains.
+            let step = if avx && rows <= 2 { 2 * NR } else { NR };
+            for t0 in (0..ts).step_by(step) {
+                let nr = step.min(ts - t0);
                 let m = &mut m[t * MR * ts + t0..];
                 #[cfg(target_arch = "x86_64")]
                 if avx {
                     // SAFETY: AVX2+FMA present. Reads u[..cin·MR] and v[t0 + c·ts + (0..nr)] for
-                    // c < cin (t0 + nr ≤ ts), writes m[i·ts + (0..nr)] for i < rows ≤ MR (this
-                    // panel's rows): all inside the slices asserted above.
+                    // c < cin (t0 + nr ≤ ts, the kernel's 8·NVEC = nr), writes
+                    // m[i·ts + (0..nr)] for i < rows ≤ MR (this panel's rows): all inside the
+                    // slices asserted above.
                     unsafe {
                         let v = &v[t0..];
                         match (rows, nr) {
@@ -79,8 +84,12 @@ pub(super) fn block(
                             (4, _) => tile_avx2::<4, 1>(u, v, ts, cin, m),
                             (3, 16) => tile_avx2::<3, 2>(u, v, ts, cin, m),
                             (3, _) => tile_avx2::<3, 1>(u, v, ts, cin, m),
+                            (2, 32) => tile_avx2::<2, 4>(u, v, ts, cin, m),
+                            (2, 24) => tile_avx2::<2, 3>(u, v, ts, cin, m),
                             (2, 16) => tile_avx2::<2, 2>(u, v, ts, cin, m),
                             (2, _) => tile_avx2::<2, 1>(u, v, ts, cin, m),
+                            (_, 32) => tile_avx2::<1, 4>(u, v, ts, cin, m),
+                            (_, 24) => tile_avx2::<1, 3>(u, v, ts, cin, m),
                             (_, 16) => tile_avx2::<1, 2>(u, v, ts, cin, m),
                             (_, _) => tile_avx2::<1, 1>(u, v, ts, cin, m),
                         }
