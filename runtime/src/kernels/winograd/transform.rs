@@ -300,12 +300,12 @@ pub(super) fn output_yx(
     for j in j0..half {
         let k = lane(j, avx);
         let r = |i: usize| t[i * stride + k];
-        let mut q = [[0.0f32; 4]; 2];
-        for px in 0..4 {
-            let (a0, a1, a2, a3) = (r(px), r(4 + px), r(8 + px), r(12 + px));
-            q[0][px] = a0 + a1 + a2;
-            q[1][px] = a1 - a2 - a3;
-        }
+        // column px: the four py rows
+        let col = [0, 1, 2, 3].map(|px| [r(px), r(4 + px), r(8 + px), r(12 + px)]);
+        let q = [
+            col.map(|[a0, a1, a2, _]| a0 + a1 + a2),
+            col.map(|[_, a1, a2, a3]| a1 - a2 - a3),
+        ];
         let rows: [Option<&mut [f32]>; 2] = [Some(&mut *out0), out1.as_deref_mut()];
         for (o, q) in rows.into_iter().zip(q) {
             let Some(o) = o else { continue };
