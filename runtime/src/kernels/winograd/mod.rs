@@ -14,8 +14,7 @@
 //! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
 //! 3. output transform ([`transform::output_z`] into a scratch of 32 rows, then
 //!    [`transform::output_yx`]: the y and x steps fused with bias and ReLU), written straight to
-//!    the output, cropped at the edges (odd sizes compute a partial tile
-//!    on zero padding).
+//!    the output, cropped at the edges (odd sizes compute a partial tile on zero padding).
 //!
 //! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (their
 //! buffers leased from a per-thread cache, `scratch.rs`); a block's arithmetic does not depend on which thread runs it, so every
@@ -135,6 +134,7 @@ impl WinogradConv3d {
                     16 * (2 * lp + 2),
                     2 * lp + 2,
                     32 * lp,
+                    // no q rows: the y step feeds the x step in registers (`output_yx`)
                     0,
                 ])
             },
