@@ -7,14 +7,14 @@
 //! `rows` tile rows of one tile plane, each up to `chunk` tiles long along x — sized so that the
 //! block's transformed input V (64 points × cin × tiles) and products M (64 × cout × tiles) take
 //! about [`grid::BLOCK_BYTES`]. Per block:
-//! 1. input transform ([`transform::input_z`], [`transform::input_y`], [`transform::input_x`]):
-//!    per input channel and tile row, the 4×4×(2·tiles + 2) input patch is transformed on z
-//!    while it is gathered (unit-stride rows along w) into a zero-padded scratch, then on y row
-//!    by row, then on x (deinterleaving even and odd samples), into `V[p][c][tile]`;
+//! 1. input transform ([`transform::input_zy`], [`transform::input_x`]): per input channel and
+//!    tile row, the 4×4×(2·tiles + 2) input patch is transformed on z and y while it is
+//!    gathered (unit-stride rows along w) into a zero-padded scratch, then on x
+//!    (deinterleaving even and odd samples), into `V[p][c][tile]`;
 //! 2. 64 small GEMMs `M[p] = U[p] · V[p]` ([`gemm::block`]);
-//! 3. output transform ([`transform::output_zy`], [`transform::output_x`]) with bias and ReLU,
-//!    written straight to the output, cropped at the edges (odd sizes compute a partial tile
-//!    on zero padding).
+//! 3. output transform ([`transform::output_z`] into a scratch of 32 rows, then
+//!    [`transform::output_yx`]: the y and x steps fused with bias and ReLU), written straight to
+//!    the output, cropped at the edges (odd sizes compute a partial tile on zero padding).
 //!
 //! Neither V nor M ever exists for the whole tensor. Blocks are the parallel work items (their
 //! buffers leased from a per-thread cache, `scratch.rs`); a block's arithmetic does not depend on which thread runs it, so every
@@ -134,7 +134,8 @@ impl WinogradConv3d {
                     16 * (2 * lp + 2),
                     2 * lp + 2,
                     32 * lp,
-                    16 * lp,
+                    // no q rows: the y step feeds the x step in registers (`output_yx`)
+                    0,
                 ])
             },
             |s, item| {
@@ -196,31 +197,20 @@ impl WinogradConv3d {
             let xc = &x[(b.ni * self.cin + c) * d * h * w..][..d * h * w];
             for r in 0..b.rows {
                 let ty = b.ty0 + r;
-                // Patch row (pz·4 + iy) = Bᵀ along z of the four input rows (z, 2·ty − 1 + iy).
-                for iy in 0..4 {
+                // Patch row (pz·4 + py) = Bᵀ along z and y of the 4×4 input rows
+                // (z, y) = (2·tz − 1 + iz, 2·ty − 1 + iy), a zero row outside the volume.
+                let n = k1 - k0;
+                let row = |iy: usize, iz: usize| {
                     let y = (2 * ty + iy).wrapping_sub(1);
-                    let rows = [0, 1, 2, 3].map(|pz| (pz * 4 + iy) * pw);
-                    let dst = transform::rows4(&mut s.patch, rows, pw);
-                    if y >= h {
-                        dst.into_iter().for_each(|r| r.fill(0.0));
-                        continue;
+                    let z = (2 * b.tz + iz).wrapping_sub(1);
+                    if y < h && z < d {
+                        &xc[(z * h + y) * w + 2 * b.tx0 + k0 - 1..][..n]
+                    } else {
+                        &s.zero[..n]
                     }
-                    let src = [0, 1, 2, 3].map(|iz| {
-                        let z = (2 * b.tz + iz).wrapping_sub(1);
-                        if z < d {
-                            &xc[(z * h + y) * w + 2 * b.tx0 + k0 - 1..][..k1 - k0]
-                        } else {
-                            &s.zero[..k1 - k0]
-                        }
-                    });
-                    let dst = dst.map(|r| {
-                        r[..k0].fill(0.0);
-                        r[k1..].fill(0.0);
-                        &mut r[k0..k1]
-                    });
-                    transform::input_z(src, dst, avx);
-                }
-                transform::input_y(&mut s.patch, pw, avx);
+                };
+                let src = [0, 1, 2, 3].map(|iy| [row(iy, 0), row(iy, 1), row(iy, 2), row(iy, 3)]);
+                transform::input_zy(src, &mut s.patch, pw, k0, k1, avx);
                 for zy in 0..16 {
                     let start = [0, 1, 2, 3].map(|px| ((zy * 4 + px) * self.cin + c) * ts + r * lp);
                     let v = transform::rows4(&mut s.v, start, lp);
@@ -239,21 +229,25 @@ impl WinogradConv3d {
         let (x0, len) = (2 * b.tx0, (2 * b.len).min(w - 2 * b.tx0));
         for o in 0..self.cout {
             for r in 0..b.rows {
+                let y = 2 * (b.ty0 + r);
                 let m = &s.m[o * ts + r * lp..];
-                transform::output_zy(m, pstride, lp, &mut s.tmp, &mut s.q, avx);
-                for (oz, oy) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                    let (z, y) = (2 * b.tz + oz, 2 * (b.ty0 + r) + oy);
-                    if z >= d || y >= h {
+                transform::output_z(m, pstride, lp, &mut s.tmp, avx);
+                for oz in 0..2 {
+                    let z = 2 * b.tz + oz;
+                    if z >= d {
                         continue;
                     }
-                    let base = (oz * 2 + oy) * 4 * lp;
-                    let q = [0, 1, 2, 3].map(|px| &s.q[base + px * lp..base + (px + 1) * lp]);
                     let at = (((b.ni * self.cout + o) * d + z) * h + y) * w + x0;
-                    // SAFETY: output voxels (o, z, y, x0 .. x0 + len) of batch item ni belong to
-                    // this block's tiles only; blocks partition the tiles, so no other window
-                    // overlaps, and the window dies before `run_with` returns.
-                    let dst = unsafe { out.slice(at, len) };
-                    transform::output_x(q, dst, self.bias[o], self.relu, avx);
+                    // SAFETY: output voxels (o, z, y or y + 1, x0 .. x0 + len) of batch item ni
+                    // belong to this block's tiles only; blocks partition the tiles, so no
+                    // other window overlaps, the two rows are disjoint, and the windows die
+                    // before `run_with` returns.
+                    let (o0, o1) = unsafe {
+                        let o1 = (y + 1 < h).then(|| out.slice(at + w, len));
+                        (out.slice(at, len), o1)
+                    };
+                    let t = &s.tmp[oz * 16 * lp..];
+                    transform::output_yx(t, lp, o0, o1, self.bias[o], self.relu, avx);
                 }
             }
         }
