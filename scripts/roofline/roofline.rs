@@ -111,7 +111,8 @@ unsafe fn stream_fill(a: &mut [f32]) {
 /// (plain stores without AVX).
 pub fn stream_write(threads: usize) -> f64 {
     let n = 24 << 20;
-    let mut a = vec![0f32; n];
+    // written once first: fresh zero pages would make the first pass a page-fault benchmark
+    let mut a = vec![0.5f32; n];
     let chunk = n / threads;
     let mut best = 0f64;
     for _ in 0..10 {

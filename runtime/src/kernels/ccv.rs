@@ -26,15 +26,34 @@ struct Plane<'a> {
 }
 
 impl Plane<'_> {
-    /// Output element i of the plane (row-major).
+    /// Output element (y, x) of the plane.
     #[inline(always)]
-    fn at(&self, i: usize) -> f32 {
-        let (y, x) = (i / self.w, i % self.w);
+    fn get(&self, y: usize, x: usize) -> f32 {
         if x < self.zeros {
             0.0
         } else {
             self.src[y * self.w + x - self.shift]
         }
+    }
+
+    /// Output element i of the plane (row-major).
+    #[inline(always)]
+    fn at(&self, i: usize) -> f32 {
+        self.get(i / self.w, i % self.w)
+    }
+
+    /// The 8 output elements from (y, x) on, continuing into the next rows.
+    #[inline(always)]
+    fn chunk(&self, (mut y, mut x): (usize, usize)) -> [f32; 8] {
+        std::array::from_fn(|_| {
+            while x >= self.w {
+                x -= self.w;
+                y += 1;
+            }
+            let v = self.get(y, x);
+            x += 1;
+            v
+        })
     }
 }
 
@@ -80,8 +99,10 @@ pub fn run(
                 return;
             }
             let _ = stream;
-            for (i, v) in o.iter_mut().enumerate() {
-                *v = p.at(i);
+            for (y, row) in o.chunks_mut(w).enumerate() {
+                for (x, v) in row.iter_mut().enumerate() {
+                    *v = p.get(y, x);
+                }
             }
         },
     );
@@ -112,8 +133,7 @@ unsafe fn write_streaming(p: &Plane, out: &mut [f32]) {
         } else if x + 8 <= p.w && x + 8 <= p.zeros {
             _mm256_setzero_ps()
         } else {
-            let lanes: [f32; 8] = std::array::from_fn(|k| p.at(i + k));
-            _mm256_loadu_ps(lanes.as_ptr())
+            _mm256_loadu_ps(p.chunk((y, x)).as_ptr())
         };
         _mm256_stream_ps(op.add(i), v);
         i += 8;
