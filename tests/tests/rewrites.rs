@@ -266,9 +266,7 @@ fn check_layer(layer: Layer, x: &[usize], cout: usize, bias: bool, tail: Tail) {
     );
     for backend in [Backend::Tract, Backend::Ort] {
         let (got, n) = run(&bytes, backend, true, &input);
-        // The 2-D rule is for tract only (`rewrite::Target`).
-        let want = usize::from(!(matches!(layer, Layer::Conv2d) && backend == Backend::Ort));
-        assert_eq!(n, want, "{what} {backend:?}: rewritten nodes");
+        assert_eq!(n, 1, "{what} {backend:?}: rewritten nodes");
         assert_eq!(got.len(), direct.len(), "{what} {backend:?}");
         let d = max_diff(&got, &direct);
         println!("{what} {backend:?}: max |rewritten - direct| {d:.2e} (tol {tol:.2e})");

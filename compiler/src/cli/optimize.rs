@@ -11,11 +11,7 @@ pub fn run(a: OptimizeArgs) -> Result<i32> {
     let bytes = std::fs::read(&a.model).with_context(|| format!("model {label}: cannot read"))?;
     // The same checks as `dafc run`: a malformed file is refused here with its problem named.
     read::parse(&bytes, &label)?;
-    let (rewritten, report) = dafc_runtime::rewrite::rewrite_bytes(
-        &label,
-        &bytes,
-        dafc_runtime::rewrite::Target::Onnxruntime,
-    )?;
+    let (rewritten, report) = dafc_runtime::rewrite::rewrite_bytes(&label, &bytes)?;
     let out = rewritten.as_deref().unwrap_or(&bytes);
     std::fs::write(&a.output, out)
         .with_context(|| format!("cannot write {}", a.output.display()))?;

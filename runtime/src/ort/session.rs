@@ -112,13 +112,19 @@ impl OrtBackend {
     ) -> Result<Self> {
         let env = environment().map_err(|e| anyhow!("model {label}: {e:#}"))?;
         let (rewritten, rewrites) = if rewrite && with_dafc_ops {
-            crate::rewrite::rewrite_bytes(label, bytes, crate::rewrite::Target::Onnxruntime)?
+            crate::rewrite::rewrite_bytes(label, bytes)?
         } else {
             (None, RewriteReport::default())
         };
         let bytes = rewritten.as_deref().unwrap_or(bytes);
         let build = || -> ort::Result<Session> {
             let mut b = Session::builder(&env)?.with_intra_threads(threads.0.max(1))?;
+            if with_dafc_ops {
+                // dafc's kernels run their own threads inside onnxruntime's graph; onnxruntime's
+                // idle intra-op workers spin by default and take the cores from them (PSMNet
+                // 3.70 → 3.40 s with spinning off, GCNet 1.31 → 1.26 s, GANet 9.11 → 8.83 s).
+                b = b.with_intra_op_spinning(false)?;
+            }
             if profile {
                 b = b.with_profiling(profile_prefix())?;
             }

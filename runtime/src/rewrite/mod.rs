@@ -59,22 +59,15 @@ impl RewriteReport {
     }
 }
 
-/// The runtime a model is rewritten for: the rules that pay off differ.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Target {
-    Tract,
-    /// onnxruntime: its own 2-D convolution, fused with its neighbours, beat the 2-D Winograd
-    /// kernel in PSMNet (3.78 vs 3.95 s, while on tract the 2-D rule gains 1.15×), so the 2-D
-    /// rule is off here.
-    Onnxruntime,
-}
-
-/// Apply the rewrites for `target` to `model`'s main graph (see the module doc).
-pub fn rewrite(model: &mut ModelProto, target: Target) -> RewriteReport {
+/// Apply the rewrites to `model`'s main graph (see the module doc). The same rules serve both
+/// runtimes: onnxruntime once seemed to do better with its own 2-D convolutions, but that was
+/// its idle worker threads spinning on the cores dafc's kernels run on (see
+/// `ort/session.rs`); with spinning off the 2-D rule gains there too (PSMNet 3.42 → 3.11 s).
+pub fn rewrite(model: &mut ModelProto) -> RewriteReport {
     let Some(graph) = model.graph.as_mut() else {
         return RewriteReport::default();
     };
-    let report = rewrite_graph(graph, target);
+    let report = rewrite_graph(graph);
     if report.nodes() > 0
         && !model
             .opset_import
@@ -94,12 +87,11 @@ pub fn rewrite(model: &mut ModelProto, target: Target) -> RewriteReport {
 pub fn rewrite_bytes(
     label: &str,
     bytes: &[u8],
-    target: Target,
 ) -> anyhow::Result<(Option<Vec<u8>>, RewriteReport)> {
     use prost::Message;
     let mut proto = ModelProto::decode(bytes)
         .map_err(|e| anyhow::anyhow!("model {label}: not an ONNX model: {e}"))?;
-    let report = rewrite(&mut proto, target);
+    let report = rewrite(&mut proto);
     if report.nodes() == 0 {
         return Ok((None, report));
     }
@@ -202,7 +194,7 @@ struct Replacement {
     attributes: Vec<AttributeProto>,
 }
 
-fn rewrite_graph(graph: &mut GraphProto, target: Target) -> RewriteReport {
+fn rewrite_graph(graph: &mut GraphProto) -> RewriteReport {
     let weights = constant_dims(graph);
     let found: Vec<(usize, Replacement)> = graph
         .node
@@ -210,7 +202,6 @@ fn rewrite_graph(graph: &mut GraphProto, target: Target) -> RewriteReport {
         .enumerate()
         .filter_map(|(i, n)| {
             conv::winograd(n, &weights)
-                .filter(|r| r.op_type != WINOGRAD_CONV2D || target == Target::Tract)
                 .or_else(|| deconv::polyphase(n, &weights))
                 .map(|r| (i, r))
         })

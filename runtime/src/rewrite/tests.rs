@@ -94,7 +94,7 @@ fn rewrites_eligible_convs_and_fuses_a_sole_relu() {
         vec![weight("w", &[4, 4, 3, 3, 3])],
         &["y"],
     );
-    let r = rewrite(&mut m, Target::Tract);
+    let r = rewrite(&mut m);
     assert_eq!(
         r,
         RewriteReport {
@@ -162,7 +162,7 @@ fn leaves_other_convolutions_alone() {
         &["a", "b", "c", "d", "e", "f", "g"],
     );
     let before = m.clone();
-    assert_eq!(rewrite(&mut m, Target::Tract), RewriteReport::default());
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
     assert_eq!(m, before);
 }
 
@@ -173,13 +173,13 @@ fn a_relu_feeding_a_graph_output_is_fused_but_a_conv_output_read_by_the_graph_is
         vec![weight("w", &[2, 3, 3, 3, 3])],
         &["y", "c"],
     );
-    assert_eq!(rewrite(&mut m, Target::Tract).fused_relus, 0);
+    assert_eq!(rewrite(&mut m).fused_relus, 0);
     let mut m = model(
         vec![conv("x", "w", "c", 1, 1), node("Relu", &["c"], "y", vec![])],
         vec![weight("w", &[2, 3, 3, 3, 3])],
         &["y"],
     );
-    assert_eq!(rewrite(&mut m, Target::Tract).fused_relus, 1);
+    assert_eq!(rewrite(&mut m).fused_relus, 1);
     assert_eq!(ops(&m), vec![("WinogradConv3d".into(), "y".into(), 1)]);
 }
 
@@ -199,7 +199,7 @@ fn fp16_weights_behind_a_cast_are_constants() {
         }],
     );
     let mut m = model(vec![cast, conv("x", "w", "y", 1, 1)], vec![w16], &["y"]);
-    assert_eq!(rewrite(&mut m, Target::Tract).winograd_convs, 1);
+    assert_eq!(rewrite(&mut m).winograd_convs, 1);
 }
 
 fn deconv(x: &str, w: &str, out: &str, attrs: Vec<AttributeProto>) -> NodeProto {
@@ -225,7 +225,7 @@ fn transposed_convolutions_get_their_defaults_filled_in() {
         vec![weight("w", &[4, 8, 3, 4, 4])],
         &["b"],
     );
-    let r = rewrite(&mut m, Target::Tract);
+    let r = rewrite(&mut m);
     assert_eq!(
         (r.conv_transposes, r.fused_relus, r.winograd_convs),
         (1, 1, 0)
@@ -264,7 +264,7 @@ fn transposed_convolutions_the_kernel_does_not_cover_are_left_alone() {
         &["a", "b", "c", "d", "e", "f"],
     );
     let before = m.clone();
-    assert_eq!(rewrite(&mut m, Target::Tract), RewriteReport::default());
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
     assert_eq!(m, before);
 }
 
@@ -305,7 +305,7 @@ fn rewrites_eligible_2d_convs_next_to_3d_ones() {
         vec![weight("w2", &[8, 4, 3, 3]), weight("w3", &[4, 4, 3, 3, 3])],
         &["r1", "c2", "c3"],
     );
-    let r = rewrite(&mut m, Target::Tract);
+    let r = rewrite(&mut m);
     assert_eq!(
         r,
         RewriteReport {
@@ -369,19 +369,19 @@ fn leaves_other_2d_convolutions_alone() {
         &["a", "b", "c", "d", "e", "f", "g", "h", "i"],
     );
     let before = m.clone();
-    assert_eq!(rewrite(&mut m, Target::Tract), RewriteReport::default());
+    assert_eq!(rewrite(&mut m), RewriteReport::default());
     assert_eq!(m, before);
 }
 
 #[test]
-fn onnxruntime_keeps_its_own_2d_convolutions() {
+fn two_and_three_dimensional_convolutions_are_both_rewritten() {
     let mut m = model(
         vec![conv2d("x", "w2", "a", 1, 1, 1), conv("a4", "w", "b", 1, 1)],
         vec![weight("w2", &[4, 4, 3, 3]), weight("w", &[4, 4, 3, 3, 3])],
         &["a", "b"],
     );
-    let r = rewrite(&mut m, Target::Onnxruntime);
-    assert_eq!((r.winograd_convs_2d, r.winograd_convs), (0, 1));
+    let r = rewrite(&mut m);
+    assert_eq!((r.winograd_convs_2d, r.winograd_convs), (1, 1));
 }
 
 #[test]
@@ -394,5 +394,5 @@ fn wide_2d_convolutions_stay_with_the_runtime() {
         vec![weight("w", &[256, 64, 3, 3]), weight("v", &[128, 64, 3, 3])],
         &["a", "b"],
     );
-    assert_eq!(rewrite(&mut m, Target::Tract).winograd_convs_2d, 1);
+    assert_eq!(rewrite(&mut m).winograd_convs_2d, 1);
 }

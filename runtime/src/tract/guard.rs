@@ -103,7 +103,7 @@ pub fn read_model_rewritten(
         let mut proto = onnx
             .proto_model_for_read(&mut &*bytes)
             .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
-        let report = crate::rewrite::rewrite(&mut proto, crate::rewrite::Target::Tract);
+        let report = crate::rewrite::rewrite(&mut proto);
         let model = onnx
             .model_for_proto_model(&proto)
             .map_err(|e| anyhow!("model {label}: tract cannot load it: {e:#}"))?;
