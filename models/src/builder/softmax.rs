@@ -59,17 +59,22 @@ impl Builder {
         Ok(cur)
     }
 
-    /// `e = exp(x − m)` and `Σ e` over the last axis of `x` (kept as size 1), `m` its max there.
+    /// `x` with `axis` moved last, `e = exp(x − max(x))` and `Σ e` over that axis (kept as size
+    /// 1), in that layout. The max is taken before the transpose (module doc).
     fn exp_and_sum_last(
         &mut self,
         name: &str,
         x: ValueId,
-        m: ValueId,
+        axis: usize,
     ) -> BuildResult<(ValueId, ValueId)> {
-        let last = self.shape(x).len() - 1;
-        let z = self.sub(&join(name, "shift"), x, m)?;
+        let rank = self.shape(x).len();
+        let (to_last, _) = axis_last(rank, axis);
+        let m = self.max_by_halving(&join(name, "max"), x, axis)?;
+        let m = self.transpose(&join(name, "max.to_last"), m, &to_last);
+        let t = self.transpose(&join(name, "to_last"), x, &to_last);
+        let z = self.sub(&join(name, "shift"), t, m)?;
         let e = self.exp(&join(name, "exp"), z);
-        let s = self.reduce_sum(&join(name, "sum"), e, last, true);
+        let s = self.reduce_sum(&join(name, "sum"), e, rank - 1, true);
         Ok((e, s))
     }
 
@@ -79,11 +84,8 @@ impl Builder {
         if axis + 1 == rank {
             return Ok(self.softmax_node(name, x, axis));
         }
-        let (to_last, back) = axis_last(rank, axis);
-        let m = self.max_by_halving(&join(name, "max"), x, axis)?;
-        let m = self.transpose(&join(name, "max.to_last"), m, &to_last);
-        let t = self.transpose(&join(name, "to_last"), x, &to_last);
-        let (e, s) = self.exp_and_sum_last(name, t, m)?;
+        let (_, back) = axis_last(rank, axis);
+        let (e, s) = self.exp_and_sum_last(name, x, axis)?;
         let p = self.div(&join(name, "div"), e, s)?;
         Ok(self.transpose(name, p, &back))
     }
@@ -99,10 +101,7 @@ impl Builder {
         let d = self.shape(cost)[1].known().ok_or_else(|| {
             super::BuildError::new(regression_name, "needs a known number of disparity levels")
         })?;
-        let m = self.max_by_halving(&join(softmax_name, "max"), cost, 1)?;
-        let m = self.transpose(&join(softmax_name, "max.to_last"), m, &[0, 2, 3, 1]);
-        let t = self.transpose(&join(softmax_name, "to_last"), cost, &[0, 2, 3, 1]);
-        let (e, s) = self.exp_and_sum_last(softmax_name, t, m)?;
+        let (e, s) = self.exp_and_sum_last(softmax_name, cost, 1)?;
         let ramp = self.const_f32(
             &join(regression_name, "disparities"),
             &[d],
