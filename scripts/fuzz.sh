@@ -30,6 +30,8 @@ if [ ${#targets[@]} -eq 0 ]; then
 fi
 export RUSTC_BOOTSTRAP=1
 if [ $smoke -eq 1 ]; then
+  # A one-off build: no incremental cache (170 MB on disk).
+  export CARGO_INCREMENTAL=0
   work="$(mktemp -d "${TMPDIR:-/tmp}/dafc-fuzz.XXXXXX")"
   trap 'rm -rf "$work"' EXIT
 else

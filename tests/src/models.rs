@@ -17,6 +17,36 @@ pub fn work_dir() -> PathBuf {
     d
 }
 
+/// This test process's own scratch directory, `target/dafc-test/scratch/<pid>/`, for files that
+/// only one test uses (CLI outputs, edited models). The first call removes the scratch
+/// directories of processes that have ended, so at most the running binary's files are on disk
+/// (a DispNetC export is 160 MB at any input size).
+pub fn scratch_dir() -> PathBuf {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    let root = work_dir().join("scratch");
+    SWEPT.call_once(|| remove_ended_scratch(&root));
+    let d = root.join(std::process::id().to_string());
+    std::fs::create_dir_all(&d).expect("create target/dafc-test/scratch/<pid>");
+    d
+}
+
+fn remove_ended_scratch(root: &Path) {
+    // Whether a process still runs is read from /proc; elsewhere nothing is swept.
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    for e in std::fs::read_dir(root).into_iter().flatten().flatten() {
+        let name = e.file_name();
+        let ended = name
+            .to_str()
+            .and_then(|n| n.parse::<u32>().ok())
+            .is_some_and(|pid| !Path::new(&format!("/proc/{pid}")).exists());
+        if ended {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 pub fn fixture_dir(v: Variant) -> PathBuf {
     crate::reference_dir()
         .join("fixtures")
@@ -32,6 +62,14 @@ pub fn venv_python() -> Result<PathBuf> {
     Ok(p)
 }
 
+/// A temporary name beside `out`, unique per process and call: two tests of one binary may
+/// make the same file at once.
+fn tmp_beside(out: &Path) -> PathBuf {
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    out.with_extension(format!("tmp{}_{call}", std::process::id()))
+}
+
 /// Write `tmp` then rename, so concurrent tests never read a half-written file.
 fn publish(tmp: &Path, dst: &Path) -> Result<()> {
     std::fs::rename(tmp, dst).with_context(|| format!("rename to {}", dst.display()))
@@ -44,7 +82,7 @@ pub fn fixture_weights(v: Variant, prefix: Option<&str>) -> Result<PathBuf> {
     if out.exists() {
         return Ok(out);
     }
-    let tmp = out.with_extension(format!("tmp{}", std::process::id()));
+    let tmp = tmp_beside(&out);
     let script = crate::reference_dir().join("regen_weights.py");
     let mut cmd = Command::new(venv_python()?);
     cmd.arg(&script)
@@ -86,22 +124,32 @@ pub struct Flavour {
     pub dynamic: bool,
 }
 
-/// Identifies the build of the test binary (its modification time): an export is cached only
-/// for the build that made it, so a change to the compiler never runs against a stale model.
-fn build_stamp() -> String {
-    std::env::current_exe()
-        .and_then(|p| p.metadata())
-        .and_then(|m| m.modified())
-        .ok()
-        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
-        .map_or_else(
-            || format!("p{}", std::process::id()),
-            |d| format!("{:x}", d.as_secs()),
-        )
+/// Identifies the source an export is made from (set by `build.rs`): every test binary shares
+/// one cached export per model, and a change to the compiler never runs against a stale one.
+const EXPORT_STAMP: &str = env!("DAFC_EXPORT_STAMP");
+
+/// Deletes the exports of `prefix` made from other sources, so the cache stays one file per model.
+fn remove_stale_exports(prefix: &str, keep: &Path) {
+    let Ok(entries) = std::fs::read_dir(work_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        let stamp = name
+            .strip_prefix(prefix)
+            .and_then(|rest| rest.strip_suffix(".onnx"));
+        if p != keep
+            && stamp.is_some_and(|s| s.len() == 16 && s.bytes().all(|b| b.is_ascii_hexdigit()))
+        {
+            let _ = std::fs::remove_file(&p);
+        }
+    }
 }
 
 /// Export `v` with the fixture weights (at the fixture size unless dynamic); cached per flavour
-/// and per build of the test binary.
+/// and per source of the compiler.
 pub fn export_fixture_model(v: Variant, weights: &Path, f: Flavour) -> Result<PathBuf> {
     let tag = format!(
         "{}{}{}",
@@ -114,10 +162,12 @@ pub fn export_fixture_model(v: Variant, weights: &Path, f: Flavour) -> Result<Pa
         .and_then(|s| s.to_str())
         .unwrap_or("w")
         .replace('.', "_");
-    let out = work_dir().join(format!("{tag}.{stem}.{}.onnx", build_stamp()));
+    let prefix = format!("{tag}.{stem}.");
+    let out = work_dir().join(format!("{prefix}{EXPORT_STAMP}.onnx"));
     if out.exists() {
         return Ok(out);
     }
+    remove_stale_exports(&prefix, &out);
     let (h, w) = fixture_size(v)?;
     let settings = if f.dynamic {
         Settings::default().dynamic()
@@ -132,7 +182,7 @@ pub fn export_fixture_model(v: Variant, weights: &Path, f: Flavour) -> Result<Pa
         Precision::Fp32
     };
     let report = export(&req, &mut |_| {})?;
-    let tmp = out.with_extension(format!("tmp{}", std::process::id()));
+    let tmp = tmp_beside(&out);
     std::fs::write(&tmp, &report.bytes)?;
     publish(&tmp, &out)?;
     Ok(out)

@@ -2,14 +2,14 @@
 //! error messages (with a non-zero exit that is not a panic's 101) for bad input.
 
 use dafc_conformance::cli::{assert_fails_with, run, stderr, stdout};
-use dafc_conformance::models::{fixture_weights, work_dir};
+use dafc_conformance::models::{fixture_weights, scratch_dir};
 use dafc_formats::state_dict::{self, Entry, StateDict};
 use dafc_models::zoo::Variant;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn tmp(name: &str) -> PathBuf {
-    work_dir().join(format!("cli_{}_{name}", std::process::id()))
+    scratch_dir().join(name)
 }
 
 #[test]

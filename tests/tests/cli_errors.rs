@@ -7,7 +7,7 @@
 //! types, and one small DispNetC export; inputs are tiny.
 
 use dafc_conformance::cli::{assert_fails_with, run, stderr};
-use dafc_conformance::models::work_dir;
+use dafc_conformance::models::scratch_dir;
 use dafc_conformance::reference_dir;
 use dafc_conformance::rewrite::{read_model, to_bytes};
 use std::path::{Path, PathBuf};
@@ -15,7 +15,7 @@ use std::process::Output;
 use tract_onnx::pb;
 
 fn tmp(name: &str) -> PathBuf {
-    work_dir().join(format!("clierr_{}_{name}", std::process::id()))
+    scratch_dir().join(name)
 }
 
 fn s(p: &Path) -> &str {
@@ -437,9 +437,8 @@ fn rgb_png(h: u32, w: u32) -> Vec<u8> {
 
 /// A DispNetC export at 64x128 or with dynamic sizes (synthetic weights), made once per run.
 fn dispnetc(dynamic: bool) -> PathBuf {
-    let p = work_dir().join(format!(
-        "clierr_{}_dispnetc_{}.onnx",
-        std::process::id(),
+    let p = scratch_dir().join(format!(
+        "dispnetc_{}.onnx",
         if dynamic { "dynamic" } else { "64x128" }
     ));
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());

@@ -3,8 +3,8 @@
 //! runs, and its disparity meets the same reference bounds as the kernels do.
 
 use dafc_conformance::models::{
-    bounds, export_fixture_model, fixture_dir, fixture_io, fixture_weights, stats, venv_python,
-    within, work_dir, Flavour,
+    bounds, export_fixture_model, fixture_dir, fixture_io, fixture_weights, scratch_dir, stats,
+    venv_python, within, Flavour,
 };
 use dafc_models::zoo::Variant;
 use std::process::Command;
@@ -13,11 +13,7 @@ fn check(name: &str) {
     let v = Variant::parse(name).unwrap();
     let model =
         export_fixture_model(v, &fixture_weights(v, None).unwrap(), Flavour::default()).unwrap();
-    let out = work_dir().join(format!(
-        "{}.bodies.{}.npy",
-        v.fixture_name(),
-        std::process::id()
-    ));
+    let out = scratch_dir().join(format!("{}.bodies.npy", v.fixture_name()));
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../compiler/tests/python/run_with_bodies.py"

@@ -178,7 +178,7 @@ fn dynamic(name: &str) {
     req.weights = Some(weights.clone());
     let bytes = dafc::export::export(&req, &mut |_| {}).unwrap().bytes;
     let fixed2 =
-        dafc_conformance::models::work_dir().join(format!("{}.{h}x{w2}.onnx", v.fixture_name()));
+        dafc_conformance::models::scratch_dir().join(format!("{}.{h}x{w2}.onnx", v.fixture_name()));
     std::fs::write(&fixed2, bytes).unwrap();
     let (shape, got) = run(&dyn_model, Backend::Tract, inputs2.clone());
     assert_eq!(shape, vec![1, h, w2]);

@@ -367,9 +367,9 @@ fn a_bad_winograd_node_is_an_error_naming_node_and_input() {
 #[test]
 fn dafc_optimize_writes_the_rewritten_model() {
     let x = [1, 4, 3, 4, 5];
-    let dir = dafc_conformance::models::work_dir();
-    let plain = dir.join(format!("winograd_plain_{}.onnx", std::process::id()));
-    let opt = dir.join(format!("winograd_opt_{}.onnx", std::process::id()));
+    let dir = dafc_conformance::models::scratch_dir();
+    let plain = dir.join("winograd_plain.onnx");
+    let opt = dir.join("winograd_opt.onnx");
     std::fs::write(&plain, conv_model(x, 6, true, Tail::Relu)).unwrap();
     let o = dafc_conformance::cli::run([
         "optimize",
