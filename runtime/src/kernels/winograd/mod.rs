@@ -30,6 +30,8 @@ mod transform;
 mod transform2d;
 
 #[cfg(test)]
+mod test_case;
+#[cfg(test)]
 mod tests;
 #[cfg(test)]
 mod tests_2d;

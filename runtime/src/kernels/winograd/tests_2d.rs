@@ -1,162 +1,12 @@
-//! [`WinogradConv2d`] against an independent oracle: a direct 2-D convolution in f64 (explicit
-//! zero padding).
-//!
-//! Error bound: `tol = 1e-5 · sqrt(cin) · max(1, max|ref|)`, as for the 3-D kernel (see
-//! `tests.rs`): each output sums 9·cin products, Winograd adds a few roundings per point (values
-//! grow by ≤ 4² in V), so the error is ~1e-6 · sqrt(cin) · |ref|. A shifted pixel, a missing
-//! edge tile or a missing (channel, tap) product is ~0.1–1 off (`shifted_output_fails`).
+//! [`WinogradConv2d`] against an independent oracle, a direct 2-D convolution in f64
+//! (`test_case.rs`, which also explains the error bound).
 
-use super::tests::Lcg;
+use super::test_case::{self, check_case, Lcg};
 use super::WinogradConv2d;
 use crate::kernels::Threads;
 use dafc_ops::OpError;
 
-/// Direct convolution in f64, explicit zero padding.
-fn oracle(
-    s: [usize; 4],
-    x: &[f32],
-    wt: &[f32],
-    cout: usize,
-    bias: Option<&[f32]>,
-    relu: bool,
-) -> Vec<f64> {
-    let [n, cin, h, w] = s;
-    let at = |ni: usize, c: usize, y: isize, xx: isize| -> f64 {
-        if y < 0 || xx < 0 || y >= h as isize || xx >= w as isize {
-            return 0.0;
-        }
-        f64::from(x[((ni * cin + c) * h + y as usize) * w + xx as usize])
-    };
-    let mut out = vec![0.0f64; n * cout * h * w];
-    for ni in 0..n {
-        for o in 0..cout {
-            for y in 0..h {
-                for xx in 0..w {
-                    let mut acc = bias.map_or(0.0, |b| f64::from(b[o]));
-                    for c in 0..cin {
-                        for ky in 0..3 {
-                            for kx in 0..3 {
-                                let wv = wt[((o * cin + c) * 3 + ky) * 3 + kx];
-                                let (iy, ix) = ((y + ky) as isize - 1, (xx + kx) as isize - 1);
-                                acc += f64::from(wv) * at(ni, c, iy, ix);
-                            }
-                        }
-                    }
-                    if relu {
-                        acc = acc.max(0.0);
-                    }
-                    out[((ni * cout + o) * h + y) * w + xx] = acc;
-                }
-            }
-        }
-    }
-    out
-}
-
-struct Case {
-    s: [usize; 4],
-    cout: usize,
-    x: Vec<f32>,
-    wt: Vec<f32>,
-    bias: Option<Vec<f32>>,
-    relu: bool,
-    want: Vec<f64>,
-}
-
-impl Case {
-    fn new(rng: &mut Lcg, s: [usize; 4], cout: usize, with_bias: bool, relu: bool) -> Case {
-        let x = rng.vec(s.iter().product());
-        let wt = rng.vec(cout * s[1] * 9);
-        let bias = with_bias.then(|| rng.vec(cout));
-        let want = oracle(s, &x, &wt, cout, bias.as_deref(), relu);
-        Case {
-            s,
-            cout,
-            x,
-            wt,
-            bias,
-            relu,
-            want,
-        }
-    }
-
-    fn conv(&self) -> WinogradConv2d {
-        WinogradConv2d::new(
-            &self.wt,
-            self.cout,
-            self.s[1],
-            self.bias.as_deref(),
-            self.relu,
-        )
-        .unwrap()
-    }
-
-    fn run(&self, threads: usize, avx: bool) -> Vec<f32> {
-        let [n, _, h, w] = self.s;
-        // NaN-filled: every element must be written.
-        let mut out = vec![f32::NAN; n * self.cout * h * w];
-        self.conv()
-            .run_with(self.s, &self.x, &mut out, Threads(threads), avx)
-            .unwrap();
-        out
-    }
-
-    fn tol(&self) -> f64 {
-        let peak = self.want.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-        1e-5 * (self.s[1] as f64).sqrt() * peak
-    }
-
-    /// max |got − want| / tol (must be < 1).
-    fn rel_err(&self, got: &[f32]) -> f64 {
-        assert_eq!(got.len(), self.want.len());
-        let e = got
-            .iter()
-            .zip(&self.want)
-            .map(|(g, w)| {
-                if g.is_finite() {
-                    (f64::from(*g) - w).abs()
-                } else {
-                    f64::INFINITY
-                }
-            })
-            .fold(0.0f64, f64::max);
-        e / self.tol()
-    }
-
-    fn check(&self, got: &[f32], what: &str) -> f64 {
-        let r = self.rel_err(got);
-        assert!(
-            r < 1.0,
-            "{what}: shape {:?} cout {} bias {} relu {}: max error {:.3}·tol (tol {:.2e})",
-            self.s,
-            self.cout,
-            self.bias.is_some(),
-            self.relu,
-            r,
-            self.tol()
-        );
-        r
-    }
-}
-
-/// Both instruction-set paths against the oracle, 1 vs 2 threads bit-equal on each.
-fn check_case(c: &Case) -> f64 {
-    let mut worst = 0.0f64;
-    for avx in [true, false] {
-        let one = c.run(1, avx);
-        worst = worst.max(c.check(&one, if avx { "simd" } else { "scalar" }));
-        let two = c.run(2, avx);
-        assert!(
-            one.iter()
-                .zip(&two)
-                .all(|(a, b)| a.to_bits() == b.to_bits()),
-            "1 and 2 threads differ: shape {:?} cout {} avx {avx}",
-            c.s,
-            c.cout
-        );
-    }
-    worst
-}
+type Case = test_case::Case<WinogradConv2d>;
 
 #[test]
 fn spatial_sizes_against_oracle() {
@@ -254,7 +104,7 @@ fn big_values_relative_bound() {
     let mut c = Case::new(&mut rng, [1, 32, 9, 13], 16, true, false);
     c.x.iter_mut().for_each(|v| *v *= 1e3);
     c.wt.iter_mut().for_each(|v| *v *= 1e-2);
-    c.want = oracle(c.s, &c.x, &c.wt, c.cout, c.bias.as_deref(), c.relu);
+    c.recompute();
     check_case(&c);
 }
 
@@ -270,13 +120,7 @@ fn accessors_and_public_run() {
 }
 
 fn input_of(e: OpError) -> &'static str {
-    match e {
-        OpError::Input { op, input, .. } => {
-            assert_eq!(op, "WinogradConv2d");
-            input
-        }
-        other => panic!("unexpected error {other:?}"),
-    }
+    test_case::input_of(e, "WinogradConv2d")
 }
 
 #[test]
