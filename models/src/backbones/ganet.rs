@@ -6,7 +6,7 @@
 mod aggregation;
 
 use crate::builder::blocks::{
-    basic_conv, feature_hourglass, guidance_sg_heads, Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
+    basic_convs, feature_hourglass, guidance_sg_heads, Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
 };
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
 use crate::filters::dfn::{dynamic_filter, filter_generator};
@@ -34,33 +34,16 @@ const CHILDREN: [&str; 12] = [
 
 /// GANet-deep `Feature` (`GANet_deep_syncbn_v2.py:81-143`): [N,3,H,W] → [N,32,H/3,W/3].
 fn feature(b: &mut Builder, prefix: &str, img: ValueId, bn: BnSpec) -> BuildResult<ValueId> {
-    let p = |n: &str| join(prefix, n);
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv_start.0"),
+        prefix,
         img,
-        &ConvSpec::new(2, 3, 32, 3, 1, 1),
-        false,
+        &[
+            ("conv_start.0", ConvSpec::new(2, 3, 32, 3, 1, 1), true),
+            ("conv_start.1", ConvSpec::new(2, 32, 32, 5, 3, 2), true),
+            ("conv_start.2", ConvSpec::new(2, 32, 32, 3, 1, 1), true),
+        ],
         bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv_start.1"),
-        x,
-        &ConvSpec::new(2, 32, 32, 5, 3, 2),
-        false,
-        bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv_start.2"),
-        x,
-        &ConvSpec::new(2, 32, 32, 3, 1, 1),
-        false,
-        bn,
-        true,
     )?;
     feature_hourglass(b, prefix, x, Conv2xKind::UpGanet, bn)
 }
@@ -75,45 +58,28 @@ fn guidance(
 ) -> BuildResult<(SgaGuidance, [ValueId; 2])> {
     let p = |n: &str| join(prefix, n);
     let mark = b.param_mark();
-    let rem = basic_conv(
+    let conv0 = ("conv0", ConvSpec::new(2, 64, 16, 3, 1, 1), true);
+    let rem = basic_convs(b, prefix, g_in, &[conv0], bn)?;
+    let x = basic_convs(
         b,
-        &p("conv0"),
-        g_in,
-        &ConvSpec::new(2, 64, 16, 3, 1, 1),
-        false,
-        bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv1.0"),
+        prefix,
         rem,
-        &ConvSpec::new(2, 16, 32, 5, 3, 2),
-        false,
+        &[
+            ("conv1.0", ConvSpec::new(2, 16, 32, 5, 3, 2), true),
+            ("conv1.1", ConvSpec::new(2, 32, 32, 3, 1, 1), true),
+        ],
         bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv1.1"),
-        x,
-        &ConvSpec::new(2, 32, 32, 3, 1, 1),
-        false,
-        bn,
-        true,
     )?;
     let sg = guidance_sg_heads(b, prefix, x, bn, true)?;
     let mut lg = [rem; 2];
     for (i, l) in lg.iter_mut().enumerate() {
         let n = p(&format!("weight_lg{}", i + 1));
-        let y = basic_conv(
+        let y = basic_convs(
             b,
-            &join(&n, "0"),
+            &n,
             rem,
-            &ConvSpec::new(2, 16, 16, 3, 1, 1),
-            false,
+            &[("0", ConvSpec::new(2, 16, 16, 3, 1, 1), true)],
             bn,
-            true,
         )?;
         *l = b.conv(&join(&n, "1"), y, &ConvSpec::new(2, 16, 75, 3, 1, 1))?;
     }
@@ -151,44 +117,32 @@ pub fn build(
     let bn = BnSpec::default();
     let mark = b.param_mark();
     let rem = feature(b, "feature", left, bn)?;
-    let f_x = basic_conv(
+    let f_x = basic_convs(
         b,
-        "conv_x",
+        "",
         rem,
-        &ConvSpec::new(2, 32, 32, 3, 1, 1),
-        false,
+        &[("conv_x", ConvSpec::new(2, 32, 32, 3, 1, 1), true)],
         bn,
-        true,
     )?;
     let f_y = feature(b, "feature", right, bn)?;
-    let f_y = basic_conv(
+    let f_y = basic_convs(
         b,
-        "conv_y",
+        "",
         f_y,
-        &ConvSpec::new(2, 32, 32, 3, 1, 1),
-        false,
+        &[("conv_y", ConvSpec::new(2, 32, 32, 3, 1, 1), true)],
         bn,
-        true,
     )?;
 
     // guidance input: cat(image branch, ×3 upsampled refined left features) [N,64,H,W]
-    let g = basic_conv(
+    let g = basic_convs(
         b,
-        "conv_start.0",
+        "",
         left,
-        &ConvSpec::new(2, 3, 16, 3, 1, 1),
-        false,
+        &[
+            ("conv_start.0", ConvSpec::new(2, 3, 16, 3, 1, 1), true),
+            ("conv_start.1", ConvSpec::new(2, 16, 32, 3, 1, 1), true),
+        ],
         bn,
-        true,
-    )?;
-    let g = basic_conv(
-        b,
-        "conv_start.1",
-        g,
-        &ConvSpec::new(2, 16, 32, 3, 1, 1),
-        false,
-        bn,
-        true,
     )?;
     let x1 = b.conv("conv_refine", rem, &ConvSpec::new(2, 32, 32, 3, 1, 1))?;
     let sz = b.shape(x1).to_vec();

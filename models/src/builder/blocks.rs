@@ -33,6 +33,24 @@ pub fn basic_conv(
     })
 }
 
+/// One layer of [`basic_convs`]: its name under the run's prefix, its convolution, and whether
+/// a ReLU follows.
+pub type ConvLayer<'a> = (&'a str, ConvSpec, bool);
+
+/// A straight run of (not transposed) `BasicConv`s, each feeding the next, as the reference's
+/// `nn.Sequential` stacks them; one layer is a run too.
+pub fn basic_convs(
+    b: &mut Builder,
+    prefix: &str,
+    x: ValueId,
+    layers: &[ConvLayer],
+    bn: BnSpec,
+) -> BuildResult<ValueId> {
+    layers.iter().try_fold(x, |x, (name, spec, relu)| {
+        basic_conv(b, &join(prefix, name), x, spec, false, bn, *relu)
+    })
+}
+
 /// `BasicConv(bn=False)`: the module still owns a `bn` child, which the state_dict lists and
 /// forward never applies (`CostAggregation_11.conv_end`, `sga_11.py:393`).
 pub fn basic_conv_no_bn(

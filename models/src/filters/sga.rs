@@ -4,8 +4,8 @@
 //! 4 SGA blocks. Every BN of `sga_11.py` is the GANet-lib SyncBatchNorm (Q14).
 
 use crate::builder::blocks::{
-    basic_conv, basic_conv_no_bn, conv2x, feature_hourglass, guidance_sg_heads, sga_block,
-    Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
+    basic_conv, basic_conv_no_bn, basic_convs, conv2x, feature_hourglass, guidance_sg_heads,
+    sga_block, Conv2xKind, SgaGuidance, GUIDANCE_CHILDREN,
 };
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
 use crate::ir::ValueId;
@@ -51,23 +51,15 @@ fn input_for_guidance(
 ) -> BuildResult<ValueId> {
     let p = |n: &str| join(prefix, n);
     let mark = b.param_mark();
-    let g = basic_conv(
+    let g = basic_convs(
         b,
-        &p("conv_start.0"),
+        prefix,
         img,
-        &ConvSpec::new(2, 3, 16, 3, 1, 1),
-        false,
+        &[
+            ("conv_start.0", ConvSpec::new(2, 3, 16, 3, 1, 1), true),
+            ("conv_start.1", ConvSpec::new(2, 16, 32, 3, 1, 1), true),
+        ],
         bn,
-        true,
-    )?;
-    let g = basic_conv(
-        b,
-        &p("conv_start.1"),
-        g,
-        &ConvSpec::new(2, 16, 32, 3, 1, 1),
-        false,
-        bn,
-        true,
     )?;
     let f = feature(b, &p("feature"), img, bn)?;
     let f = b.conv(&p("conv_refine"), f, &ConvSpec::new(2, 32, 32, 3, 1, 1))?;
@@ -110,34 +102,17 @@ fn guidance_11(
     g_in: ValueId,
     bn: BnSpec,
 ) -> BuildResult<SgaGuidance> {
-    let p = |n: &str| join(prefix, n);
     let mark = b.param_mark();
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv0"),
+        prefix,
         g_in,
-        &ConvSpec::new(2, 64, 16, 3, 1, 1),
-        false,
+        &[
+            ("conv0", ConvSpec::new(2, 64, 16, 3, 1, 1), true),
+            ("conv1.0", ConvSpec::new(2, 16, 32, 3, 2, 1), true),
+            ("conv1.1", ConvSpec::new(2, 32, 32, 3, 2, 1), true),
+        ],
         bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv1.0"),
-        x,
-        &ConvSpec::new(2, 16, 32, 3, 2, 1),
-        false,
-        bn,
-        true,
-    )?;
-    let x = basic_conv(
-        b,
-        &p("conv1.1"),
-        x,
-        &ConvSpec::new(2, 32, 32, 3, 2, 1),
-        false,
-        bn,
-        true,
     )?;
     let g = guidance_sg_heads(b, prefix, x, bn, false)?;
     b.reorder_params(mark, prefix, &GUIDANCE_CHILDREN)?;
@@ -155,34 +130,28 @@ fn cost_aggregation_11(
 ) -> BuildResult<ValueId> {
     let p = |n: &str| join(prefix, n);
     let mark = b.param_mark();
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv_start"),
+        prefix,
         x,
-        &ConvSpec::new(3, cin, 32, 3, 1, 1),
-        false,
+        &[("conv_start", ConvSpec::new(3, cin, 32, 3, 1, 1), false)],
         bn,
-        false,
     )?;
     let rem0 = sga_block(b, &p("sga1"), x, g.sg1, bn)?;
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv1a"),
+        prefix,
         rem0,
-        &ConvSpec::new(3, 32, 48, 3, 2, 1),
-        false,
+        &[("conv1a", ConvSpec::new(3, 32, 48, 3, 2, 1), true)],
         bn,
-        true,
     )?;
     let rem1 = sga_block(b, &p("sga11"), x, g.sg11, bn)?;
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv2a"),
+        prefix,
         rem1,
-        &ConvSpec::new(3, 48, 64, 3, 2, 1),
-        false,
+        &[("conv2a", ConvSpec::new(3, 48, 64, 3, 2, 1), true)],
         bn,
-        true,
     )?;
     let x = conv2x(
         b,

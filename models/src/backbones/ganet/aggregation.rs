@@ -3,7 +3,7 @@
 //! SynchronizedBatchNorm: standard BN in eval (Q14).
 
 use crate::builder::blocks::disparity_regression;
-use crate::builder::blocks::{basic_conv, conv2x, sga_block, Conv2xKind, SgaGuidance};
+use crate::builder::blocks::{basic_convs, conv2x, sga_block, Conv2xKind, SgaGuidance};
 use crate::builder::{join, BnSpec, BuildError, BuildResult, Builder, ConvSpec};
 use crate::ir::{Dim, ValueId};
 use dafc_ops::{AttrMap, DafOp};
@@ -57,35 +57,29 @@ pub fn cost_aggregation(
     let up = Conv2xKind::UpGanet;
     let down = Conv2xKind::Down;
     let mark = b.param_mark();
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv_start"),
+        prefix,
         cv,
-        &ConvSpec::new(3, 64, 32, 3, 1, 1),
-        false,
+        &[("conv_start", ConvSpec::new(3, 64, 32, 3, 1, 1), false)],
         bn,
-        false,
     )?;
     let rem0 = sga_block(b, &p("sga1"), x, g.sg1, bn)?;
     // disp0 (training head on rem0) is skipped in eval
-    let x = basic_conv(
+    let x = basic_convs(
         b,
-        &p("conv1a"),
+        prefix,
         rem0,
-        &ConvSpec::new(3, 32, 48, 3, 2, 1),
-        false,
+        &[("conv1a", ConvSpec::new(3, 32, 48, 3, 2, 1), true)],
         bn,
-        true,
     )?;
     let rem1 = sga_block(b, &p("sga11"), x, g.sg11, bn)?;
-    let rem2 = basic_conv(
+    let rem2 = basic_convs(
         b,
-        &p("conv2a"),
+        prefix,
         rem1,
-        &ConvSpec::new(3, 48, 64, 3, 2, 1),
-        false,
+        &[("conv2a", ConvSpec::new(3, 48, 64, 3, 2, 1), true)],
         bn,
-        true,
     )?;
     let x = conv2x(b, &p("deconv2a"), rem2, rem1, 64, 48, up, 3, bn, true)?;
     let rem1 = sga_block(b, &p("sga12"), x, g.sg12, bn)?;
