@@ -339,11 +339,15 @@ fn main() {
     let all = benches(full_size);
     for b in &all {
         let (fv, sv) = (views(&b.full), views(&b.small));
-        let mut out = vec![0.0f32; out_len(&b.op, &fv)];
+        // The output on a 64-byte boundary, as onnxruntime and dafc's tract adapter allocate it.
+        let n = out_len(&b.op, &fv);
+        let mut buf = vec![0.0f32; n + 16];
+        let off = buf.as_ptr().align_offset(64);
+        let out = &mut buf[off..off + n];
         measure(&mut c, b.name, "optimized_2t", false, || {
-            run_into(&b.op, &fv, &mut out, Threads(2)).unwrap()
+            run_into(&b.op, &fv, out, Threads(2)).unwrap()
         });
-        drop(out);
+        drop(buf);
         measure(&mut c, b.name, "reference", false, || {
             std::hint::black_box(b.op.reference(&sv).unwrap());
         });

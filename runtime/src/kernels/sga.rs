@@ -20,11 +20,18 @@
 //!    vectors are contiguous); the recurrence runs from the previous blocked row to the
 //!    current one, and the rows stay in a per-thread blocked copy of the slice;
 //! 2. top → bottom in bands of 8 rows: the band's `down` rows (as `up`, in two alternating
-//!    blocked rows), each merged into its `up` row as the combine's first step
-//!    (`max(up, down)`, in place); then the band is turned into [W][D][8] (8 rows of a column
-//!    per vector, 8×8 register transposes) and the `left` (kept whole) and `right` (a ring of 16 columns)
-//!    scans run over it, vectorised over the 8 rows; every finished block of 8 columns is
-//!    transposed back and combined with that max in the reference order into `out`.
+//!    blocked rows), each result merged into its `up` row as it is made, the combine's first
+//!    step (`max(up, down)`, in place); then the band is turned into [W][D][8] (8 rows of a
+//!    column per vector, 8×8 register transposes) and the `left` (kept whole, interleaved per
+//!    block of 8 columns so that the combine reads a block's plane as one run) and `right` (a
+//!    ring of 16 columns) scans run over it, vectorised over the 8 rows; every finished block
+//!    of 8 (or, on 64-byte-aligned rows with W a multiple of 16, 16) columns is transposed back
+//!    and combined with that max in the reference order into `out` (with streaming stores of
+//!    whole cache lines in the 16-column case: no read for ownership of `out`).
+//!
+//! The recurrence steps three disparities at a time, so that the d−1, d, d+1 taps rotate
+//! through register names instead of being moved (the moves took the add pipes' slots on
+//! Zen 1). The per-thread buffers are leased from a per-thread cache between runs.
 //!
 //! Padding lanes (x ≥ W in a row's last block, rows ≥ H in the last band) compute on zeros and
 //! are never stored.
@@ -64,7 +71,7 @@ impl Scalar {
 enum Scratch {
     Scalar(Scalar),
     #[cfg(target_arch = "x86_64")]
-    Avx2(avx2::Bufs),
+    Avx2(avx2::Lease),
 }
 
 /// `shape` = [N,C,D,H,W] of `x` and `out`; `g` = down, up, right, left, each [N,C,5,H,W].
@@ -80,7 +87,7 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
         || {
             #[cfg(target_arch = "x86_64")]
             if avx {
-                return Scratch::Avx2(avx2::Bufs::new(d, h, w));
+                return Scratch::Avx2(avx2::Lease::new(d, h, w));
             }
             let _ = avx;
             Scratch::Scalar(Scalar::new(d, w))
@@ -92,7 +99,7 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
                 Scratch::Scalar(s) => slice(xs, gs, d, h, w, s, o),
                 // SAFETY: these buffers are only made when AVX2 and FMA are present.
                 #[cfg(target_arch = "x86_64")]
-                Scratch::Avx2(b) => unsafe { avx2::slice(xs, gs, h, b, o) },
+                Scratch::Avx2(b) => unsafe { avx2::slice(xs, gs, h, b.bufs(), o) },
             }
         },
     );
@@ -301,6 +308,7 @@ mod avx2 {
     /// vector). Padding lanes (x ≥ W or y ≥ H) hold finite values that are never stored.
     pub(super) struct Bufs {
         d: usize,
+        h: usize,
         w: usize,
         wb: usize,
         /// the `up` scan, H blocked rows (the whole slice); sweep 2 turns each into max(up, down)
@@ -308,7 +316,9 @@ mod avx2 {
         /// the `down` scan, the current and the previous blocked row
         down: Vec<f32>,
         row: RowBufs,
-        /// band input, left scan (band layout) and the right scan's last 16 columns
+        /// band input, left scan (band layout blocked by 8 columns, [⌈W/8⌉][D][8][8]: the
+        /// combine reads a block's 8 columns of a plane as one run) and the right scan's last
+        /// 16 columns
         xh: Vec<f32>,
         lh: Vec<f32>,
         ring: Vec<f32>,
@@ -325,8 +335,8 @@ mod avx2 {
         xb: Vec<f32>,
         /// max over D of the previous row, per pixel ([⌈W/8⌉][8])
         mrow: Vec<f32>,
-        /// the 5 weight rows of a vertical scan, zero-padded to ⌈W/8⌉·8
-        wrow: Vec<f32>,
+        /// the last, partial block of the 5 weight rows of a vertical scan, zero-padded ([5][8])
+        wtail: Vec<f32>,
     }
 
     impl Bufs {
@@ -335,6 +345,7 @@ mod avx2 {
             let z = |n: usize| vec![0.0f32; n];
             Bufs {
                 d,
+                h,
                 w,
                 wb,
                 up: z(h * wb * d * 8),
@@ -342,10 +353,10 @@ mod avx2 {
                 row: RowBufs {
                     xb: z(wb * d * 8),
                     mrow: z(wb * 8),
-                    wrow: z(5 * wb * 8),
+                    wtail: z(5 * 8),
                 },
                 xh: z(w * d * 8),
-                lh: z(w * d * 8),
+                lh: z(wb * d * LEFT_STRIDE),
                 ring: z(16 * d * 8),
                 wr: z(w * 5 * 8),
                 wl: z(w * 5 * 8),
@@ -353,6 +364,59 @@ mod avx2 {
             }
         }
     }
+
+    /// Buffers a thread keeps between runs (more than one when work stealing nests a job).
+    const KEEP: usize = 2;
+
+    thread_local! {
+        static CACHE: std::cell::RefCell<Vec<Bufs>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+
+    /// [`Bufs`] on loan from this thread's cache, returned on drop. `pool::for_each_chunk` makes
+    /// a worker's buffers once per rayon job split, several times a run, and a slice's are
+    /// 1.5–3 MB: fresh ones cost their first-touch page faults every time. Only buffers of the
+    /// same (D, H, W) are reused, so their padding lanes are still zero (they only ever get
+    /// products of zero inputs and zero weights) and no stale value can turn into a NaN or a
+    /// slow denormal there; the lanes of real pixels are always written before they are read.
+    pub(super) struct Lease(Option<Bufs>);
+
+    impl Lease {
+        pub(super) fn new(d: usize, h: usize, w: usize) -> Lease {
+            let cached = CACHE
+                .try_with(|c| {
+                    let mut c = c.borrow_mut();
+                    let i = c.iter().position(|b| (b.d, b.h, b.w) == (d, h, w))?;
+                    Some(c.swap_remove(i))
+                })
+                .ok()
+                .flatten();
+            Lease(Some(cached.unwrap_or_else(|| Bufs::new(d, h, w))))
+        }
+
+        pub(super) fn bufs(&mut self) -> &mut Bufs {
+            self.0
+                .as_mut()
+                .expect("a lease holds its buffers until dropped")
+        }
+    }
+
+    impl Drop for Lease {
+        fn drop(&mut self) {
+            if let Some(b) = self.0.take() {
+                let _ = CACHE.try_with(|c| {
+                    let mut c = c.borrow_mut();
+                    if c.len() >= KEEP {
+                        c.remove(0);
+                    }
+                    c.push(b);
+                });
+            }
+        }
+    }
+
+    /// Floats between the disparity vectors of one column in the left scan's buffer (a block
+    /// of 8 columns is interleaved per plane).
+    const LEFT_STRIDE: usize = 64;
 
     /// How many planes ahead [`prefetch_row`] fetches.
     const PREFETCH_PLANES: usize = 4;
@@ -386,9 +450,16 @@ mod avx2 {
     }
 
     /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
-    /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule).
+    /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule). The
+    /// vectors of `cur` are `vs` floats apart (8: contiguous).
     #[inline(always)]
-    unsafe fn first_col(c: *const f32, cur: *mut f32, d: usize, w: &[__m256; 5]) -> __m256 {
+    unsafe fn first_col(
+        c: *const f32,
+        cur: *mut f32,
+        vs: usize,
+        d: usize,
+        w: &[__m256; 5],
+    ) -> __m256 {
         let mut m = _mm256_setzero_ps();
         for dd in 0..d {
             let cv = _mm256_loadu_ps(c.add(8 * dd));
@@ -396,7 +467,7 @@ mod avx2 {
             for wj in &w[1..] {
                 t = _mm256_add_ps(t, _mm256_mul_ps(cv, *wj));
             }
-            _mm256_storeu_ps(cur.add(8 * dd), t);
+            _mm256_storeu_ps(cur.add(vs * dd), t);
             // max_ps(candidate, m) keeps m on a NaN candidate and on ties, and a NaN m sticks:
             // the reference's first-index argmax.
             m = if dd == 0 { t } else { _mm256_max_ps(t, m) };
@@ -426,48 +497,74 @@ mod avx2 {
         _mm256_loadu_ps(p.add(8 * i))
     }
 
-    /// A further pixel of 8 scan lines from the previous pixel's D vectors `prev` and their max
-    /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers.
+    /// `o = down; o = where(o < up, up, o)`, the combine's first step, into the up vector at
+    /// `up` (`max_ps(up, down)`: a NaN `down` sticks, a NaN `up` is passed over).
     #[inline(always)]
+    unsafe fn merge_into(up: *mut f32, down: __m256) {
+        _mm256_storeu_ps(up, _mm256_max_ps(_mm256_loadu_ps(up), down));
+    }
+
+    /// A further pixel of 8 scan lines from the previous pixel's D vectors `prev` and their max
+    /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers, three disparities
+    /// per step so that their roles rotate through the names without register moves (the
+    /// moves took the add pipes' slots). With `merge` (the down scan), each result is also
+    /// merged into the up vectors there ([`merge_into`]). The vectors of `prev` and `cur` are
+    /// `vs` floats apart (8: contiguous).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     unsafe fn next_col(
         c: *const f32,
         prev: *const f32,
         cur: *mut f32,
         d: usize,
+        vs: usize,
         w: &[__m256; 5],
         m_in: __m256,
+        merge: Option<*mut f32>,
     ) -> __m256 {
         let mw4 = _mm256_mul_ps(m_in, w[4]);
         let c0 = ld(c, 0);
-        let mut p0 = ld(prev, 0);
+        let prev = |i: usize| _mm256_loadu_ps(prev.add(vs * i));
+        let mut m = _mm256_setzero_ps();
+        let mut put = |dd: usize, t: __m256| {
+            _mm256_storeu_ps(cur.add(vs * dd), t);
+            if let Some(u) = merge {
+                merge_into(u.add(8 * dd), t);
+            }
+            // max_ps(candidate, m) keeps m on ties and NaN candidates (see `first_col`)
+            m = if dd == 0 { t } else { _mm256_max_ps(t, m) };
+        };
         if d == 1 {
-            let t = elem(c0, p0, c0, c0, w, mw4);
-            _mm256_storeu_ps(cur, t);
-            return t;
+            let p0 = prev(0);
+            put(0, elem(c0, p0, c0, c0, w, mw4));
+            return m;
         }
-        let mut p1 = ld(prev, 1);
-        let t = elem(c0, p0, c0, p1, w, mw4);
-        _mm256_storeu_ps(cur, t);
-        let mut m = t;
-        let mut pm = p0;
-        p0 = p1;
-        for dd in 1..d - 1 {
-            let cv = ld(c, dd);
-            p1 = ld(prev, dd + 1);
-            let t = elem(cv, p0, pm, p1, w, mw4);
-            _mm256_storeu_ps(cur.add(8 * dd), t);
-            m = _mm256_max_ps(t, m);
-            pm = p0;
-            p0 = p1;
+        // a = prev[dd − 1], b = prev[dd] at the top of each step
+        let (mut a, mut b) = (prev(0), prev(1));
+        put(0, elem(c0, a, c0, b, w, mw4));
+        let mut dd = 1;
+        while dd + 3 < d {
+            let e = prev(dd + 1);
+            put(dd, elem(ld(c, dd), b, a, e, w, mw4));
+            let f = prev(dd + 2);
+            put(dd + 1, elem(ld(c, dd + 1), e, b, f, w, mw4));
+            let g = prev(dd + 3);
+            put(dd + 2, elem(ld(c, dd + 2), f, e, g, w, mw4));
+            (a, b) = (f, g);
+            dd += 3;
+        }
+        while dd + 1 < d {
+            let e = prev(dd + 1);
+            put(dd, elem(ld(c, dd), b, a, e, w, mw4));
+            (a, b) = (b, e);
+            dd += 1;
         }
         let cv = ld(c, d - 1);
-        let t = elem(cv, p0, pm, cv, w, mw4);
-        _mm256_storeu_ps(cur.add(8 * (d - 1)), t);
-        _mm256_max_ps(t, m)
+        put(d - 1, elem(cv, b, a, cv, w, mw4));
+        m
     }
 
-    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb` and the direction's weight
-    /// rows (`g` [5,H,W]) into `r.wrow`, then the blocked row `cur` from the blocked row `prev`
+    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row `cur` from the blocked row `prev`
     /// (None: the first row of the scan). `next`: offset of the next row of the scan. With
     /// `up` (the down scan), that blocked up row becomes max(up, cur), the combine's first step.
     ///
@@ -503,37 +600,48 @@ mod avx2 {
                 *xb.add(((wb - 1) * d + dd) * 8 + l) = *src.add(w8 + l);
             }
         }
+        // The weights of a block straight from `g`; those of a partial last block (padding
+        // lanes zero) from `r.wtail`.
+        let wrow = |j: usize| g.as_ptr().add(j * hw + y * w);
         for j in 0..5 {
-            r.wrow[j * wb * 8..j * wb * 8 + w]
-                .copy_from_slice(&g[j * hw + y * w..j * hw + y * w + w]);
+            r.wtail[j * 8..j * 8 + w - w8].copy_from_slice(&g[j * hw + y * w + w8..][..w - w8]);
         }
-        let (wp, mp) = (r.wrow.as_ptr(), r.mrow.as_mut_ptr());
+        let (wt, mp) = (r.wtail.as_ptr(), r.mrow.as_mut_ptr());
         let cp = cur.as_mut_ptr();
         for k in 0..wb {
-            let wv: [__m256; 5] =
-                std::array::from_fn(|j| _mm256_loadu_ps(wp.add(j * wb * 8 + 8 * k)));
+            let wv: [__m256; 5] = std::array::from_fn(|j| {
+                _mm256_loadu_ps(if 8 * k < w8 {
+                    wrow(j).add(8 * k)
+                } else {
+                    wt.add(j * 8)
+                })
+            });
             let o = (k * d) * 8;
+            // With `up` (the down scan), the combine's first step goes in place into the up
+            // row: the combine reads one vertical result instead of two, and the down scan
+            // needs only its previous row.
             let m = match prev {
-                None => first_col(xb.add(o), cp.add(o), d, &wv),
+                None => {
+                    let m = first_col(xb.add(o), cp.add(o), 8, d, &wv);
+                    if let Some(u) = up {
+                        for v in 0..d {
+                            merge_into(u.add(o + 8 * v), _mm256_loadu_ps(cp.add(o + 8 * v)));
+                        }
+                    }
+                    m
+                }
                 Some(p) => next_col(
                     xb.add(o),
                     p.as_ptr().add(o),
                     cp.add(o),
                     d,
+                    8,
                     &wv,
                     _mm256_loadu_ps(mp.add(8 * k)),
+                    up.map(|u| u.add(o)),
                 ),
             };
             _mm256_storeu_ps(mp.add(8 * k), m);
-            if let Some(u) = up {
-                // The combine's first step, `o = down; o = where(o < up, up, o)`, in place in
-                // the up row: the combine reads one vertical result instead of two, and the
-                // down scan needs only its previous row.
-                for v in 0..d {
-                    let (pu, pd) = (u.add(o + 8 * v), cp.add(o + 8 * v));
-                    _mm256_storeu_ps(pu, _mm256_max_ps(_mm256_loadu_ps(pu), _mm256_loadu_ps(pd)));
-                }
-            }
         }
     }
 
@@ -580,7 +688,8 @@ mod avx2 {
     /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block, in the reference's
     /// combine order: `o = down; o = where(o < up, up, o); … right; … left` (each
     /// `where(o < a, a, o)` is `max_ps(a, o)`: the ordered `<` is false on NaN, so a NaN `o`
-    /// sticks). `vert(i)` = (up, down, out) pointers of row i.
+    /// sticks). `vert(i)` = (max(up, down), out) pointers of row i; `stream`: write `out` with
+    /// streaming stores.
     #[inline(always)]
     unsafe fn combine4(
         r: [__m256; 4],
@@ -588,20 +697,26 @@ mod avx2 {
         vert: impl Fn(usize) -> (*const f32, *mut f32),
         i0: usize,
         nr: usize,
+        stream: bool,
     ) {
         for k in 0..4 {
             if i0 + k < nr {
                 let (ud, p) = vert(i0 + k);
                 let o = _mm256_loadu_ps(ud);
-                let o = _mm256_max_ps(r[k], o);
-                _mm256_storeu_ps(p, _mm256_max_ps(l[k], o));
+                let o = _mm256_max_ps(l[k], _mm256_max_ps(r[k], o));
+                if stream {
+                    _mm256_stream_ps(p, o);
+                } else {
+                    _mm256_storeu_ps(p, o);
+                }
             }
         }
     }
 
     /// Where the combine of one band reads and writes: rows y0 .. y0 + nr; `up` (the whole
     /// slice, blocked) already holds max(up, down) for these rows (see [`vrow`]); `right` (a
-    /// ring of 16 columns) and `left` in band layout; `out` [D,H,W].
+    /// ring of 16 columns) and `left` in band layout; `out` [D,H,W]. With `stream`, every row
+    /// of `out` starts on a 64-byte boundary and W is a multiple of 16.
     struct Combine {
         d: usize,
         w: usize,
@@ -613,26 +728,41 @@ mod avx2 {
         right: *const f32,
         left: *const f32,
         out: *mut f32,
+        stream: bool,
     }
 
-    /// The combine of the block of 8 columns at xb (a multiple of 8), every plane: the right /
-    /// left columns are transposed back to rows (two halves of 4 rows) and combined with
-    /// max(up, down) in the reference order ([`combine4`]).
+    /// The combine of the `nb` blocks of 8 columns from xb (a multiple of 8), every plane: the
+    /// right / left columns are transposed back to rows (two halves of 4 rows) and combined
+    /// with max(up, down) in the reference order ([`combine4`]). With `c.stream` (nb = 2, xb a
+    /// multiple of 16) the two halves of each row's cache line are written one after the other
+    /// with streaming stores: no read for ownership of `out`, which would otherwise evict the
+    /// slice's input and vertical result from the caches.
     #[inline(always)]
-    unsafe fn combine_block(c: &Combine, xb: usize) {
+    unsafe fn combine_blocks(c: &Combine, xb: usize, nb: usize) {
         let (d, w, wb) = (c.d, c.w, c.wb);
-        let blk = |i: usize, dd: usize| ((i * wb + xb / 8) * d + dd) * 8;
         for dd in 0..d {
-            let rp = std::array::from_fn(|j| c.right.add(((xb + j) & 15) * d * 8 + dd * 8));
-            let lp = std::array::from_fn(|j| c.left.add((xb + j) * d * 8 + dd * 8));
-            let vert = |i: usize| {
-                (
-                    c.up.add(blk(c.y0 + i, dd)),
-                    c.out.add(dd * c.hw + (c.y0 + i) * w + xb),
-                )
-            };
-            combine4(t8x8_half::<0>(rp), t8x8_half::<0>(lp), vert, 0, c.nr);
-            combine4(t8x8_half::<1>(rp), t8x8_half::<1>(lp), vert, 4, c.nr);
+            for half in 0..2 {
+                for j in 0..nb {
+                    let x0 = xb + 8 * j;
+                    let rp = std::array::from_fn(|i| c.right.add(((x0 + i) & 15) * d * 8 + dd * 8));
+                    // x0 is a multiple of 8: the block's 8 columns of plane dd are contiguous
+                    let lp = std::array::from_fn(|i| {
+                        c.left.add((x0 / 8 * d + dd) * LEFT_STRIDE + i * 8)
+                    });
+                    let vert = |i: usize| {
+                        (
+                            c.up.add(((c.y0 + i) * wb + x0 / 8) * d * 8 + dd * 8),
+                            c.out.add(dd * c.hw + (c.y0 + i) * w + x0),
+                        )
+                    };
+                    let (r, l) = if half == 0 {
+                        (t8x8_half::<0>(rp), t8x8_half::<0>(lp))
+                    } else {
+                        (t8x8_half::<1>(rp), t8x8_half::<1>(lp))
+                    };
+                    combine4(r, l, vert, 4 * half, c.nr, c.stream);
+                }
+            }
         }
     }
 
@@ -664,29 +794,37 @@ mod avx2 {
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
         let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
         let col = |x: usize| x * d * 8;
+        // the left scan's column x, blocked by 8 columns: its plane dd at + dd·LEFT_STRIDE
+        let lcol = |x: usize| (x / 8 * d * 8 + x % 8) * 8;
         let wts = |g: &[f32], x: usize| -> [__m256; 5] {
             std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add((x * 5 + j) * 8)))
         };
         // Left: x = W−1 → 0, kept whole for the combine.
         let mut m = first_col(
             xh.add(col(w - 1)),
-            lh.add(col(w - 1)),
+            lh.add(lcol(w - 1)),
+            LEFT_STRIDE,
             d,
             &wts(&b.wl, w - 1),
         );
         for xx in (0..w - 1).rev() {
             m = next_col(
                 xh.add(col(xx)),
-                lh.add(col(xx + 1)),
-                lh.add(col(xx)),
+                lh.add(lcol(xx + 1)),
+                lh.add(lcol(xx)),
                 d,
+                LEFT_STRIDE,
                 &wts(&b.wl, xx),
                 m,
+                None,
             );
         }
         // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 columns is
         // combined into `out` (transposed back to rows on the way).
         let op = out.as_mut_ptr();
+        // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
+        // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
+        let stream = w % 16 == 0 && op as usize % 64 == 0;
         let slot = |x: usize| (x & 15) * d * 8;
         let ctx = Combine {
             d,
@@ -699,8 +837,9 @@ mod avx2 {
             right: ring,
             left: lh,
             out: op,
+            stream,
         };
-        let mut m = first_col(xh, ring, d, &wts(&b.wr, 0));
+        let mut m = first_col(xh, ring, 8, d, &wts(&b.wr, 0));
         for xx in 0..w {
             if xx > 0 {
                 m = next_col(
@@ -708,12 +847,18 @@ mod avx2 {
                     ring.add(slot(xx - 1)),
                     ring.add(slot(xx)),
                     d,
+                    8,
                     &wts(&b.wr, xx),
                     m,
+                    None,
                 );
             }
-            if xx % 8 == 7 {
-                combine_block(&ctx, xx - 7);
+            if stream {
+                if xx % 16 == 15 {
+                    combine_blocks(&ctx, xx - 15, 2);
+                }
+            } else if xx % 8 == 7 {
+                combine_blocks(&ctx, xx - 7, 1);
             }
         }
         for xx in w / 8 * 8..w {
@@ -721,7 +866,7 @@ mod avx2 {
                 for i in 0..nr {
                     let ud = *up.add(blk(y0 + i, dd, xx));
                     let rv = *ring.add(slot(xx) + dd * 8 + i);
-                    let lv = *lh.add(col(xx) + dd * 8 + i);
+                    let lv = *lh.add(lcol(xx) + dd * LEFT_STRIDE + i);
                     *op.add(dd * hw + (y0 + i) * w + xx) = keep_max(keep_max(ud, rv), lv);
                 }
             }
@@ -785,5 +930,8 @@ mod avx2 {
             }
             hband(b, x, g[2], g[3], out, y0, nr, hw);
         }
+        // Streaming stores are weakly ordered: make them visible before the slice is handed
+        // back (another thread may read `out` next).
+        _mm_sfence();
     }
 }

@@ -111,7 +111,9 @@ impl EvalOp for DafTractOp {
             .op
             .infer_shape(&shapes)
             .map_err(|e| format_err!("node {}: {e}", self.node))?;
-        let mut out = Tensor::zero::<f32>(&out_shape)?;
+        // 64-byte aligned, as onnxruntime allocates: kernels write whole cache lines with
+        // streaming stores there (tract's default is the vector width, 32 bytes on AVX2).
+        let mut out = Tensor::zero_aligned::<f32>(&out_shape, 64)?;
         {
             let mut plain = out.try_as_plain_ram_mut()?;
             let buf = plain.as_slice_mut::<f32>()?;

@@ -116,15 +116,23 @@ pub fn check(op: &DafOp, inputs: &[Option<&Input>], agreement: Agreement, label:
         .unwrap_or_else(|e| panic!("{label}: reference rejected the case: {e}"));
     let max_ref = want.data.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     let tol = 1e-5 * max_ref.max(1.0);
+    let n = want.data.len();
+    // Outputs on a 64-byte boundary (as onnxruntime and the tract adapter allocate them; kernels
+    // may take streaming-store paths there) and 4 bytes past one.
+    let mut buf = vec![f32::NAN; n + 32];
+    let line = buf.as_ptr().align_offset(64);
     for threads in [1, 2] {
-        let mut got = vec![f32::NAN; want.data.len()];
-        run_into(op, &views, &mut got, Threads(threads)).unwrap_or_else(|e| panic!("{label}: {e}"));
-        for (i, (g, w)) in got.iter().zip(&want.data).enumerate() {
-            let ok = match agreement {
-                Agreement::Exact => g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()),
-                Agreement::Close => (g - w).abs() <= tol,
-            };
-            assert!(ok, "{label} (threads {threads}): element {i} of {:?}: got {g}, reference {w} (tolerance {tol:e}, {agreement:?})", want.shape);
+        for (align, off) in [("aligned", line), ("misaligned", line + 1)] {
+            let got = &mut buf[off..off + n];
+            got.fill(f32::NAN);
+            run_into(op, &views, got, Threads(threads)).unwrap_or_else(|e| panic!("{label}: {e}"));
+            for (i, (g, w)) in got.iter().zip(&want.data).enumerate() {
+                let ok = match agreement {
+                    Agreement::Exact => g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()),
+                    Agreement::Close => (g - w).abs() <= tol,
+                };
+                assert!(ok, "{label} (threads {threads}, {align} output): element {i} of {:?}: got {g}, reference {w} (tolerance {tol:e}, {agreement:?})", want.shape);
+            }
         }
     }
 }
