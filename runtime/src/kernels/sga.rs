@@ -740,21 +740,27 @@ mod avx2 {
     #[inline(always)]
     unsafe fn combine_blocks(c: &Combine, xb: usize, nb: usize) {
         let (d, w, wb) = (c.d, c.w, c.wb);
+        // per block j (columns x0 = xb + 8j .. x0 + 8), plane 0: the ring's column x0 (its 8
+        // columns are consecutive slots), the left buffer's block, max(up, down) and `out` of
+        // row y0 (rows 1.. follow at fixed strides)
+        let base = |j: usize| {
+            let x0 = xb + 8 * j;
+            (
+                c.right.add((x0 & 15) * d * 8),
+                c.left.add(x0 / 8 * d * LEFT_STRIDE),
+                c.up.add((c.y0 * wb + x0 / 8) * d * 8),
+                c.out.add(c.y0 * w + x0),
+            )
+        };
+        let bases = [base(0), base(nb - 1)];
         for dd in 0..d {
             for half in 0..2 {
-                for j in 0..nb {
-                    let x0 = xb + 8 * j;
-                    let rp = std::array::from_fn(|i| c.right.add(((x0 + i) & 15) * d * 8 + dd * 8));
-                    // x0 is a multiple of 8: the block's 8 columns of plane dd are contiguous
-                    let lp = std::array::from_fn(|i| {
-                        c.left.add((x0 / 8 * d + dd) * LEFT_STRIDE + i * 8)
-                    });
-                    let vert = |i: usize| {
-                        (
-                            c.up.add(((c.y0 + i) * wb + x0 / 8) * d * 8 + dd * 8),
-                            c.out.add(dd * c.hw + (c.y0 + i) * w + x0),
-                        )
-                    };
+                for &(rb, lb, vb, ob) in &bases[..nb] {
+                    let rp = std::array::from_fn(|i| rb.add(i * d * 8 + dd * 8));
+                    // the block's 8 columns of plane dd are contiguous
+                    let lp = std::array::from_fn(|i| lb.add(dd * LEFT_STRIDE + i * 8));
+                    let vert =
+                        |i: usize| (vb.add(i * wb * d * 8 + dd * 8), ob.add(dd * c.hw + i * w));
                     let (r, l) = if half == 0 {
                         (t8x8_half::<0>(rp), t8x8_half::<0>(lp))
                     } else {
