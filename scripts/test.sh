@@ -37,7 +37,7 @@ step "Python onnxruntime with libdafc_ort.so"
 # build (fuzz/target, not shared with the build above), then ${DAFC_FUZZ_SECS} s per target.
 fuzz_secs="${DAFC_FUZZ_SECS:-20}"
 if [ "$fuzz_secs" != 0 ]; then
-  # The tests' exports and weights (target/dafc-test, about 1.5 GB) are not needed any more:
+  # The tests' exports and weights (target/dafc-test, about 3 GB) are not needed any more:
   # free the space for the ASan build (about 2.4 GB). A CI machine ran out of disk here.
   rm -rf target/dafc-test
   step "fuzz smoke: every target of fuzz/ for ${fuzz_secs} s from the committed seeds"

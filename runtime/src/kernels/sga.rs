@@ -564,8 +564,8 @@ mod avx2 {
         m
     }
 
-    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row `cur` from the blocked row `prev`
-    /// (None: the first row of the scan). `next`: offset of the next row of the scan. With
+    /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
+    /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of the next row of the scan. With
     /// `up` (the down scan), that blocked up row becomes max(up, cur), the combine's first step.
     ///
     /// # Safety
@@ -825,8 +825,8 @@ mod avx2 {
                 None,
             );
         }
-        // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 columns is
-        // combined into `out` (transposed back to rows on the way).
+        // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 (streaming:
+        // 16) columns is combined into `out` (transposed back to rows on the way).
         let op = out.as_mut_ptr();
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
