@@ -36,6 +36,26 @@ fn lga_matches_reference_bit_exactly() {
     run_many(cases::lga, 2000, CASES);
 }
 
+/// The code paths of LGA's AVX2 kernel: disparities in and around full groups of six and the
+/// two-row path (D ≥ 8), rows at the volume's top and bottom, widths around one vector, the
+/// vectorised row ends (taps leaving the row masked to the centre value) and the 128-pixel
+/// segments (a last segment narrower than a vector runs the scalar path).
+#[test]
+fn lga_paths_bit_exactly() {
+    let mut seed = 2500;
+    for radius in 0..=2 {
+        for d in [7, 8, 13, 14] {
+            for w in [5, 8, 9, 13, 17, 127, 128, 129, 131, 136, 137, 263] {
+                for h in [1, 2, 6, 7] {
+                    let mut rng = Rng::new(seed);
+                    cases::lga_sized(&mut rng, seed, d, h, w, radius, 1).check();
+                    seed += 1;
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn pac_matches_reference() {
     run_many(cases::pac, 3000, CASES);

@@ -16,8 +16,10 @@
 //! together ([`pair_chunks_avx2`]): each input vector feeds both rows and each filter vector
 //! the whole group, so the kernel is bound by the multiplies rather than the loads. Rows and
 //! disparities at the volume's edges (whose taps read the centre value) run one row at a time
-//! ([`chunks_avx2`]); only the r pixels at each end of a row (whose horizontal taps leave the
-//! image) run the scalar path.
+//! ([`chunks_avx2`]). The r pixels at each end of a row, whose horizontal taps leave the image,
+//! run 8 pixels at a time with those taps blended to the centre value ([`edge_chunk_avx2`]:
+//! one-by-one on the scalar path they took 13% of a GANet-sized run for 0.8% of its pixels);
+//! only segments narrower than a vector and radii above 2 are scalar.
 
 use super::pool::{self, SharedOut};
 use super::simd;
@@ -189,12 +191,7 @@ fn row_segment(
             }
         };
     }
-    let _ = avx;
-    for (i, o) in outs.iter_mut().enumerate() {
-        for xi in (x0..lo).chain(vec_end..x1) {
-            o[xi - x0] = element(g, x, f, d0 + i, y, xi);
-        }
-    }
+    edges(g, x, f, d0, y, x0, [(x0, lo), (vec_end, x1)], outs, avx);
 }
 
 /// Whether rows y and y + 1 of the disparities `d0 .. d0 + dg` can run [`pair_segment`]: a full
@@ -231,10 +228,153 @@ fn pair_segment(
         };
     }
     for (k, rows) in [o0, o1].into_iter().enumerate() {
-        for (i, o) in rows.iter_mut().enumerate() {
-            for xi in (x0..lo).chain(vec_end..x1) {
-                o[xi - x0] = element(g, x, f[k], d0 + i, y + k, xi);
+        edges(
+            g,
+            x,
+            f[k],
+            d0,
+            y + k,
+            x0,
+            [(x0, lo), (vec_end, x1)],
+            rows,
+            true,
+        );
+    }
+}
+
+/// The pixels of row y in the `parts` ([a, b) ranges of the segment starting at x0) that the
+/// vector chunks leave: those within r of the row's ends, whose horizontal taps leave the
+/// image, for every disparity of `outs`. With AVX2 and a segment of at least 8 pixels they run
+/// [`edge_chunk_avx2`] (8 pixels at a time, the taps outside the row masked to the centre
+/// value); otherwise, and for windows wider than 5, [`element`] one by one.
+#[allow(clippy::too_many_arguments)]
+fn edges(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    x0: usize,
+    parts: [(usize, usize); 2],
+    outs: &mut [&mut [f32]],
+    avx: bool,
+) {
+    let x1 = x0 + outs[0].len();
+    for (a, b) in parts {
+        if a >= b {
+            continue;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx && x1 - x0 >= 8 && g.r <= 2 {
+            // chunks of 8 from a, the last one ending at b, all inside the segment
+            let mut c = a;
+            while c < b {
+                let (cx, keep) = (c.min(x1 - 8), c..b.min(c + 8));
+                // SAFETY: AVX2 present; [cx, cx + 8) lies in the segment and the row.
+                unsafe {
+                    if outs.len() == DGROUP {
+                        edge_chunk_avx2::<DGROUP>(g, x, f, d0, y, cx, keep, outs);
+                    } else {
+                        for (i, o) in outs.iter_mut().enumerate() {
+                            let o = std::slice::from_mut(o);
+                            edge_chunk_avx2::<1>(g, x, f, d0 + i, y, cx, keep.clone(), o);
+                        }
+                    }
+                }
+                c += 8;
             }
+            continue;
+        }
+        let _ = avx;
+        for (i, o) in outs.iter_mut().enumerate() {
+            for xi in a..b {
+                o[xi - x0] = element(g, x, f, d0 + i, y, xi);
+            }
+        }
+    }
+}
+
+/// Pixels `keep` (within [cx, cx + 8)) of row y for the G disparities d0 .., exactly as
+/// [`element`]: the 8 pixels from cx as one vector per disparity (G independent accumulation
+/// chains, each in the reference order); the lanes whose tap leaves the row, like the tap rows
+/// outside the volume, take the pixel's centre value. `outs[i][p − f.x0]` is pixel p of disparity d0 + i.
+///
+/// # Safety
+/// AVX2 present; [cx, cx + 8) inside the row and the segment of `f`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn edge_chunk_avx2<const G: usize>(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    cx: usize,
+    keep: std::ops::Range<usize>,
+    outs: &mut [&mut [f32]],
+) {
+    use std::arch::x86_64::*;
+    let (hw, w, r) = (g.h * g.w, g.w, g.r);
+    let s = 2 * r + 1;
+    assert!(x.len() == g.d * hw && f.buf.len() == 3 * s * s * SEGMENT && s <= 5);
+    assert!(cx + 8 <= w && cx >= f.x0 && cx + 8 - f.x0 <= SEGMENT && d0 + G <= g.d && y < g.h);
+    assert!(outs.len() == G && keep.start >= cx && keep.end <= cx + 8);
+    assert!(outs.iter().all(|o| keep.end - f.x0 <= o.len()));
+    let xp = x.as_ptr();
+    let centre: [__m256; G] =
+        std::array::from_fn(|i| _mm256_loadu_ps(xp.add((d0 + i) * hw + y * w + cx)));
+    // Per dx: which lanes' taps (pixel cx + l + dx − r) are inside the row.
+    let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let inside_row: [__m256i; 5] = std::array::from_fn(|dx| {
+        let pix = _mm256_add_epi32(lane, _mm256_set1_epi32((cx + dx) as i32 - r as i32));
+        _mm256_andnot_si256(
+            _mm256_cmpgt_epi32(_mm256_setzero_si256(), pix),
+            _mm256_cmpgt_epi32(_mm256_set1_epi32(w as i32), pix),
+        )
+    });
+    let all_inside: [bool; 5] =
+        std::array::from_fn(|dx| _mm256_movemask_ps(_mm256_castsi256_ps(inside_row[dx])) == 0xff);
+    let fb = f.buf.as_ptr().add(cx - f.x0);
+    let mut acc = [_mm256_setzero_ps(); G];
+    let mut j = 0;
+    for od in 0..3 {
+        for dy in 0..s {
+            let yy = (y + dy).wrapping_sub(r);
+            for dx in 0..s {
+                let fv = _mm256_loadu_ps(fb.add(j * SEGMENT));
+                let ok = inside_row[dx];
+                for i in 0..G {
+                    let dz = (d0 + i + od).wrapping_sub(1);
+                    let v = if dz < g.d && yy < g.h {
+                        // The lanes outside the row read the neighbouring row (blended away
+                        // below); only where that would leave the volume (its first and last
+                        // pixels) a masked load, whose masked-off lanes are not accessed.
+                        let q = (dz * hw + yy * w + cx + dx).wrapping_sub(r);
+                        if all_inside[dx] {
+                            _mm256_loadu_ps(xp.add(q))
+                        } else {
+                            let t = if q < x.len() && x.len() - q >= 8 {
+                                _mm256_loadu_ps(xp.add(q))
+                            } else {
+                                _mm256_maskload_ps(xp.wrapping_add(q), ok)
+                            };
+                            _mm256_blendv_ps(centre[i], t, _mm256_castsi256_ps(ok))
+                        }
+                    } else {
+                        centre[i]
+                    };
+                    acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
+                }
+                j += 1;
+            }
+        }
+    }
+    for (o, a) in outs.iter_mut().zip(acc) {
+        let mut lanes = [0.0f32; 8];
+        _mm256_storeu_ps(lanes.as_mut_ptr(), a);
+        for p in keep.clone() {
+            o[p - f.x0] = lanes[p - cx];
         }
     }
 }

@@ -60,8 +60,21 @@ pub fn sga_sized(rng: &mut Rng, seed: u64, d: usize, h: usize, w: usize) -> Case
 
 pub fn lga(rng: &mut Rng, seed: u64) -> Case {
     let (h, w) = size(rng);
-    let (n, d) = (rng.range(1, 2), rng.pick(&[1, 2, 3, 5, 9]));
+    let d = rng.pick(&[1, 2, 3, 5, 9]);
     let (radius, iterations) = (rng.range(0, 2), rng.range(1, 3));
+    lga_sized(rng, seed, d, h, w, radius, iterations)
+}
+
+pub fn lga_sized(
+    rng: &mut Rng,
+    seed: u64,
+    d: usize,
+    h: usize,
+    w: usize,
+    radius: usize,
+    iterations: usize,
+) -> Case {
+    let n = rng.range(1, 2);
     let taps = 3 * (2 * radius + 1) * (2 * radius + 1);
     let mut x = random(rng, &[n, d, h, w]);
     let mut f = random(rng, &[n, taps, h, w]);
