@@ -318,7 +318,7 @@ mod avx2 {
         row: RowBufs,
         /// band input, left scan (band layout blocked by 8 columns, [⌈W/8⌉][D][8][8]: the
         /// combine reads a block's 8 columns of a plane as one run) and the right scan's last
-        /// 16 columns
+        /// 16 columns (two blocks in the same layout)
         xh: Vec<f32>,
         lh: Vec<f32>,
         ring: Vec<f32>,
@@ -738,15 +738,17 @@ mod avx2 {
     /// with streaming stores: no read for ownership of `out`, which would otherwise evict the
     /// slice's input and vertical result from the caches.
     #[inline(always)]
-    unsafe fn combine_blocks(c: &Combine, xb: usize, nb: usize) {
+    unsafe fn combine_blocks<const FULL: bool>(c: &Combine, xb: usize, nb: usize) {
         let (d, w, wb) = (c.d, c.w, c.wb);
-        // per block j (columns x0 = xb + 8j .. x0 + 8), plane 0: the ring's column x0 (its 8
-        // columns are consecutive slots), the left buffer's block, max(up, down) and `out` of
-        // row y0 (rows 1.. follow at fixed strides)
+        // a full band (all but perhaps the last) stores all 8 rows: no test per row
+        let nr = if FULL { 8 } else { c.nr };
+        // per block j (columns x0 = xb + 8j .. x0 + 8), plane 0: the ring's and the left
+        // buffer's block (both interleaved per plane: a block's 8 columns of a plane are one
+        // run), max(up, down) and `out` of row y0 (rows 1.. follow at fixed strides)
         let base = |j: usize| {
             let x0 = xb + 8 * j;
             (
-                c.right.add((x0 & 15) * d * 8),
+                c.right.add((x0 / 8) % 2 * d * LEFT_STRIDE),
                 c.left.add(x0 / 8 * d * LEFT_STRIDE),
                 c.up.add((c.y0 * wb + x0 / 8) * d * 8),
                 c.out.add(c.y0 * w + x0),
@@ -756,8 +758,8 @@ mod avx2 {
         for dd in 0..d {
             for half in 0..2 {
                 for &(rb, lb, vb, ob) in &bases[..nb] {
-                    let rp = std::array::from_fn(|i| rb.add(i * d * 8 + dd * 8));
                     // the block's 8 columns of plane dd are contiguous
+                    let rp = std::array::from_fn(|i| rb.add(dd * LEFT_STRIDE + i * 8));
                     let lp = std::array::from_fn(|i| lb.add(dd * LEFT_STRIDE + i * 8));
                     let vert =
                         |i: usize| (vb.add(i * wb * d * 8 + dd * 8), ob.add(dd * c.hw + i * w));
@@ -766,7 +768,7 @@ mod avx2 {
                     } else {
                         (t8x8_half::<1>(rp), t8x8_half::<1>(lp))
                     };
-                    combine4(r, l, vert, 4 * half, c.nr, c.stream);
+                    combine4(r, l, vert, 4 * half, nr, c.stream);
                 }
             }
         }
@@ -831,7 +833,8 @@ mod avx2 {
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
         let stream = w % 16 == 0 && op as usize % 64 == 0;
-        let slot = |x: usize| (x & 15) * d * 8;
+        // column x of the ring: blocks of 8 columns interleaved per plane, as the left buffer
+        let slot = |x: usize| ((x / 8) % 2 * d * 8 + x % 8) * 8;
         let ctx = Combine {
             d,
             w,
@@ -845,7 +848,7 @@ mod avx2 {
             out: op,
             stream,
         };
-        let mut m = first_col(xh, ring, 8, d, &wts(&b.wr, 0));
+        let mut m = first_col(xh, ring, LEFT_STRIDE, d, &wts(&b.wr, 0));
         for xx in 0..w {
             if xx > 0 {
                 m = next_col(
@@ -853,25 +856,31 @@ mod avx2 {
                     ring.add(slot(xx - 1)),
                     ring.add(slot(xx)),
                     d,
-                    8,
+                    LEFT_STRIDE,
                     &wts(&b.wr, xx),
                     m,
                     None,
                 );
             }
-            if stream {
-                if xx % 16 == 15 {
-                    combine_blocks(&ctx, xx - 15, 2);
+            let nb = match (stream, xx % 16) {
+                (true, 15) => 2,
+                (false, 7 | 15) => 1,
+                _ => 0,
+            };
+            if nb > 0 {
+                let xb = xx + 1 - 8 * nb;
+                if nr == 8 {
+                    combine_blocks::<true>(&ctx, xb, nb);
+                } else {
+                    combine_blocks::<false>(&ctx, xb, nb);
                 }
-            } else if xx % 8 == 7 {
-                combine_blocks(&ctx, xx - 7, 1);
             }
         }
         for xx in w / 8 * 8..w {
             for dd in 0..d {
                 for i in 0..nr {
                     let ud = *up.add(blk(y0 + i, dd, xx));
-                    let rv = *ring.add(slot(xx) + dd * 8 + i);
+                    let rv = *ring.add(slot(xx) + dd * LEFT_STRIDE + i);
                     let lv = *lh.add(lcol(xx) + dd * LEFT_STRIDE + i);
                     *op.add(dd * hw + (y0 + i) * w + xx) = keep_max(keep_max(ud, rv), lv);
                 }
