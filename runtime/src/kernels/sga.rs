@@ -21,10 +21,11 @@
 //!    current one, and the rows stay in a per-thread blocked copy of the slice;
 //! 2. top → bottom in bands of 8 rows: the band's `down` rows (as `up`, in two alternating
 //!    blocked rows), each result merged into its `up` row as it is made, the combine's first
-//!    step (`max(up, down)`, in place); then the band is turned into [W][D][8] (8 rows of a
-//!    column per vector, 8×8 register transposes) and the `left` (kept whole, interleaved per
-//!    block of 8 columns so that the combine reads a block's plane as one run) and `right` (a
-//!    ring of 16 columns) scans run over it, vectorised over the 8 rows; every finished block
+//!    step (`max(up, down)`, in place); then the band is turned into band layout (8 rows of a
+//!    column per vector, 8×8 register transposes; blocks of 8 columns interleaved per plane,
+//!    so that a block's 8 columns of a plane are one run for the transposes in and out) and
+//!    the `left` (kept whole) and `right` (a ring of 16 columns) scans run over it, in the
+//!    same layout, vectorised over the 8 rows; every finished block
 //!    of 8 (or, on 64-byte-aligned rows with W a multiple of 16, 16) columns is transposed back
 //!    and combined with that max in the reference order into `out` (with streaming stores of
 //!    whole cache lines in the 16-column case: no read for ownership of `out`).
@@ -304,8 +305,9 @@ mod avx2 {
     use std::arch::x86_64::*;
 
     /// Per-thread buffers. "Blocked" rows are [⌈W/8⌉][D][8] (8 pixels of a row per vector,
-    /// the D vectors of a block contiguous); band buffers are [W][D][8] (8 rows of a column per
-    /// vector). Padding lanes (x ≥ W or y ≥ H) hold finite values that are never stored.
+    /// the D vectors of a block contiguous); band buffers are [⌈W/8⌉][P][8][8] (8 rows of a
+    /// column per vector, a block's 8 columns of each of P planes consecutive, see
+    /// [`band_at`]). Padding lanes (x ≥ W or y ≥ H) hold finite values that are never stored.
     pub(super) struct Bufs {
         d: usize,
         h: usize,
@@ -322,7 +324,7 @@ mod avx2 {
         xh: Vec<f32>,
         lh: Vec<f32>,
         ring: Vec<f32>,
-        /// the band's right / left weights, [W][5][8]
+        /// the band's right / left weights, band layout of 5 planes
         wr: Vec<f32>,
         wl: Vec<f32>,
         /// a row of zeros standing in for the rows below the image in a partial band
@@ -355,11 +357,11 @@ mod avx2 {
                     mrow: z(wb * 8),
                     wtail: z(5 * 8),
                 },
-                xh: z(w * d * 8),
+                xh: z(wb * d * 64),
                 lh: z(wb * d * LEFT_STRIDE),
                 ring: z(16 * d * 8),
-                wr: z(w * 5 * 8),
-                wl: z(w * 5 * 8),
+                wr: z(wb * 5 * 64),
+                wl: z(wb * 5 * 64),
                 zero: z(w.max(8)),
             }
         }
@@ -451,7 +453,7 @@ mod avx2 {
 
     /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
     /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule). The
-    /// vectors of `cur` are `vs` floats apart (8: contiguous).
+    /// vectors of `c` and `cur` are `vs` floats apart (8: contiguous).
     #[inline(always)]
     unsafe fn first_col(
         c: *const f32,
@@ -462,7 +464,7 @@ mod avx2 {
     ) -> __m256 {
         let mut m = _mm256_setzero_ps();
         for dd in 0..d {
-            let cv = _mm256_loadu_ps(c.add(8 * dd));
+            let cv = _mm256_loadu_ps(c.add(vs * dd));
             let mut t = _mm256_mul_ps(cv, w[0]);
             for wj in &w[1..] {
                 t = _mm256_add_ps(t, _mm256_mul_ps(cv, *wj));
@@ -492,11 +494,6 @@ mod avx2 {
         _mm256_add_ps(t, mw4)
     }
 
-    #[inline(always)]
-    unsafe fn ld(p: *const f32, i: usize) -> __m256 {
-        _mm256_loadu_ps(p.add(8 * i))
-    }
-
     /// `o = down; o = where(o < up, up, o)`, the combine's first step, into the up vector at
     /// `up` (`max_ps(up, down)`: a NaN `down` sticks, a NaN `up` is passed over).
     #[inline(always)]
@@ -508,8 +505,8 @@ mod avx2 {
     /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers, three disparities
     /// per step so that their roles rotate through the names without register moves (the
     /// moves took the add pipes' slots). With `merge` (the down scan), each result is also
-    /// merged into the up vectors there ([`merge_into`]). The vectors of `prev` and `cur` are
-    /// `vs` floats apart (8: contiguous).
+    /// merged into the up vectors there ([`merge_into`]). The vectors of `c`, `prev` and `cur`
+    /// are `vs` floats apart (8: contiguous).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn next_col(
@@ -523,6 +520,7 @@ mod avx2 {
         merge: Option<*mut f32>,
     ) -> __m256 {
         let mw4 = _mm256_mul_ps(m_in, w[4]);
+        let ld = |c: *const f32, i: usize| _mm256_loadu_ps(c.add(vs * i));
         let c0 = ld(c, 0);
         let prev = |i: usize| _mm256_loadu_ps(prev.add(vs * i));
         let mut m = _mm256_setzero_ps();
@@ -645,8 +643,10 @@ mod avx2 {
         }
     }
 
-    /// Band layout of `planes` planes of `src` ([P,H,W]) for rows y0 .. y0 + nr (nr ≤ 8):
-    /// `dst[(x·planes + p)·8 + i] = src[p, y0 + i, x]`, lanes i ≥ nr zero.
+    /// Band layout of `planes` planes of `src` ([P,H,W]) for rows y0 .. y0 + nr (nr ≤ 8),
+    /// blocked by 8 columns and interleaved per plane ([⌈W/8⌉][P][8][8], see [`band_at`]):
+    /// `dst[band_at(x, p, planes) + i] = src[p, y0 + i, x]`, lanes i ≥ nr zero. A block's 8
+    /// columns of a plane are one run, so the transposed vectors go out as one.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn to_band(
@@ -660,7 +660,7 @@ mod avx2 {
         dst: &mut [f32],
     ) {
         assert!(src.len() >= planes * hw && (y0 + nr) * w <= hw && nr <= 8 && zero.len() >= w);
-        assert!(dst.len() >= w * planes * 8);
+        assert!(dst.len() >= w.div_ceil(8) * planes * 64);
         let w8 = w / 8 * 8;
         let dp = dst.as_mut_ptr();
         for p in 0..planes {
@@ -674,15 +674,23 @@ mod avx2 {
             for x0 in (0..w8).step_by(8) {
                 let v = t8x8_load(rows.map(|r| r.add(x0)));
                 for (j, vj) in v.iter().enumerate() {
-                    _mm256_storeu_ps(dp.add(((x0 + j) * planes + p) * 8), *vj);
+                    _mm256_storeu_ps(dp.add(band_at(x0, p, planes) + 8 * j), *vj);
                 }
             }
             for xx in w8..w {
                 for (i, r) in rows.iter().enumerate() {
-                    *dp.add((xx * planes + p) * 8 + i) = if i < nr { *r.add(xx) } else { 0.0 };
+                    *dp.add(band_at(xx, p, planes) + i) = if i < nr { *r.add(xx) } else { 0.0 };
                 }
             }
         }
+    }
+
+    /// Where column x, plane p of a band buffer of `planes` planes starts (its 8 rows follow):
+    /// blocks of 8 columns, each [P][8 columns][8 rows]. The vectors of one column are
+    /// [`LEFT_STRIDE`] floats apart.
+    #[inline(always)]
+    fn band_at(x: usize, p: usize, planes: usize) -> usize {
+        ((x / 8 * planes + p) * 8 + x % 8) * 8
     }
 
     /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block, in the reference's
@@ -801,11 +809,12 @@ mod avx2 {
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
         let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
-        let col = |x: usize| x * d * 8;
-        // the left scan's column x, blocked by 8 columns: its plane dd at + dd·LEFT_STRIDE
-        let lcol = |x: usize| (x / 8 * d * 8 + x % 8) * 8;
+        // column x of the band input and of the left scan (both in band layout): its plane dd
+        // at + dd·LEFT_STRIDE
+        let col = |x: usize| band_at(x, 0, d);
+        let lcol = col;
         let wts = |g: &[f32], x: usize| -> [__m256; 5] {
-            std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add((x * 5 + j) * 8)))
+            std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add(band_at(x, j, 5))))
         };
         // Left: x = W−1 → 0, kept whole for the combine.
         let mut m = first_col(
