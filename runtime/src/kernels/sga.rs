@@ -504,12 +504,12 @@ mod avx2 {
     /// A further pixel of 8 scan lines from the previous pixel's D vectors `prev` and their max
     /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers, three disparities
     /// per step so that their roles rotate through the names without register moves (the
-    /// moves took the add pipes' slots). With `merge` (the down scan), each result is also
-    /// merged into the up vectors there ([`merge_into`]). The vectors of `c`, `prev` and `cur`
+    /// moves took the add pipes' slots). With `MERGE` (the down scan), each result is also
+    /// merged into the up vectors at `merge` ([`merge_into`]). The vectors of `c`, `prev` and `cur`
     /// are `vs` floats apart (8: contiguous).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn next_col(
+    unsafe fn next_col<const MERGE: bool>(
         c: *const f32,
         prev: *const f32,
         cur: *mut f32,
@@ -517,29 +517,37 @@ mod avx2 {
         vs: usize,
         w: &[__m256; 5],
         m_in: __m256,
-        merge: Option<*mut f32>,
+        merge: *mut f32,
     ) -> __m256 {
         let mw4 = _mm256_mul_ps(m_in, w[4]);
         let ld = |c: *const f32, i: usize| _mm256_loadu_ps(c.add(vs * i));
         let c0 = ld(c, 0);
         let prev = |i: usize| _mm256_loadu_ps(prev.add(vs * i));
-        let mut m = _mm256_setzero_ps();
-        let mut put = |dd: usize, t: __m256| {
+        let store = |dd: usize, t: __m256| {
             _mm256_storeu_ps(cur.add(vs * dd), t);
-            if let Some(u) = merge {
-                merge_into(u.add(8 * dd), t);
+            if MERGE {
+                merge_into(merge.add(8 * dd), t);
             }
-            // max_ps(candidate, m) keeps m on ties and NaN candidates (see `first_col`)
-            m = if dd == 0 { t } else { _mm256_max_ps(t, m) };
+        };
+        // plane 0 starts the max; max_ps(candidate, m) keeps m on ties and NaN candidates (see
+        // `first_col`)
+        let a0 = prev(0);
+        let t0 = if d == 1 {
+            elem(c0, a0, c0, c0, w, mw4)
+        } else {
+            elem(c0, a0, c0, prev(1), w, mw4)
+        };
+        store(0, t0);
+        let mut m = t0;
+        let mut put = |dd: usize, t: __m256| {
+            store(dd, t);
+            m = _mm256_max_ps(t, m);
         };
         if d == 1 {
-            let p0 = prev(0);
-            put(0, elem(c0, p0, c0, c0, w, mw4));
             return m;
         }
         // a = prev[dd − 1], b = prev[dd] at the top of each step
-        let (mut a, mut b) = (prev(0), prev(1));
-        put(0, elem(c0, a, c0, b, w, mw4));
+        let (mut a, mut b) = (a0, prev(1));
         let mut dd = 1;
         while dd + 3 < d {
             let e = prev(dd + 1);
@@ -628,16 +636,15 @@ mod avx2 {
                     }
                     m
                 }
-                Some(p) => next_col(
-                    xb.add(o),
-                    p.as_ptr().add(o),
-                    cp.add(o),
-                    d,
-                    8,
-                    &wv,
-                    _mm256_loadu_ps(mp.add(8 * k)),
-                    up.map(|u| u.add(o)),
-                ),
+                Some(p) => {
+                    let (c, pv, m) = (xb.add(o), p.as_ptr().add(o), _mm256_loadu_ps(mp.add(8 * k)));
+                    match up {
+                        Some(u) => next_col::<true>(c, pv, cp.add(o), d, 8, &wv, m, u.add(o)),
+                        None => {
+                            next_col::<false>(c, pv, cp.add(o), d, 8, &wv, m, std::ptr::null_mut())
+                        }
+                    }
+                }
             };
             _mm256_storeu_ps(mp.add(8 * k), m);
         }
@@ -825,7 +832,7 @@ mod avx2 {
             &wts(&b.wl, w - 1),
         );
         for xx in (0..w - 1).rev() {
-            m = next_col(
+            m = next_col::<false>(
                 xh.add(col(xx)),
                 lh.add(lcol(xx + 1)),
                 lh.add(lcol(xx)),
@@ -833,7 +840,7 @@ mod avx2 {
                 LEFT_STRIDE,
                 &wts(&b.wl, xx),
                 m,
-                None,
+                std::ptr::null_mut(),
             );
         }
         // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 (streaming:
@@ -860,7 +867,7 @@ mod avx2 {
         let mut m = first_col(xh, ring, LEFT_STRIDE, d, &wts(&b.wr, 0));
         for xx in 0..w {
             if xx > 0 {
-                m = next_col(
+                m = next_col::<false>(
                     xh.add(col(xx)),
                     ring.add(slot(xx - 1)),
                     ring.add(slot(xx)),
@@ -868,7 +875,7 @@ mod avx2 {
                     LEFT_STRIDE,
                     &wts(&b.wr, xx),
                     m,
-                    None,
+                    std::ptr::null_mut(),
                 );
             }
             let nb = match (stream, xx % 16) {
