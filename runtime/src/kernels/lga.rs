@@ -245,7 +245,7 @@ fn pair_segment(
 /// The pixels of row y in the `parts` ([a, b) ranges of the segment starting at x0) that the
 /// vector chunks leave: those within r of the row's ends, whose horizontal taps leave the
 /// image, for every disparity of `outs`. With AVX2 and a segment of at least 8 pixels they run
-/// [`edge_chunk_avx2`] (8 pixels at a time, the taps outside the row masked to the centre
+/// [`edge_chunk_avx2`] (8 pixels at a time, the taps outside the row blended to the centre
 /// value); otherwise, and for windows wider than 5, [`element`] one by one.
 #[allow(clippy::too_many_arguments)]
 fn edges(
@@ -265,7 +265,8 @@ fn edges(
             continue;
         }
         #[cfg(target_arch = "x86_64")]
-        if avx && x1 - x0 >= 8 && g.r <= 2 {
+        // (the lane masks are 32-bit pixel indices)
+        if avx && x1 - x0 >= 8 && g.r <= 2 && g.w < i32::MAX as usize {
             // chunks of 8 from a, the last one ending at b, all inside the segment
             let mut c = a;
             while c < b {
@@ -297,7 +298,8 @@ fn edges(
 /// Pixels `keep` (within [cx, cx + 8)) of row y for the G disparities d0 .., exactly as
 /// [`element`]: the 8 pixels from cx as one vector per disparity (G independent accumulation
 /// chains, each in the reference order); the lanes whose tap leaves the row, like the tap rows
-/// outside the volume, take the pixel's centre value. `outs[i][p − f.x0]` is pixel p of disparity d0 + i.
+/// outside the volume, take the pixel's centre value. `outs[i][p − f.x0]` is pixel p of
+/// disparity d0 + i.
 ///
 /// # Safety
 /// AVX2 present; [cx, cx + 8) inside the row and the segment of `f`.
