@@ -31,6 +31,38 @@ fn sga_simd_boundaries_bit_exactly() {
     }
 }
 
+/// SGA's NaN rules (the max term's first-index argmax, the combine's strict `<`): a few NaNs
+/// and infinities in the input or the guidance spread along all four scans, so that the
+/// combine meets every mix of NaN and finite directions.
+#[test]
+fn sga_nan_and_inf_bit_exactly() {
+    let mut seed = 1700;
+    for d in [1, 7, 16, 17] {
+        for (h, w) in [(5, 9), (9, 16), (17, 32), (3, 40)] {
+            for poison in 0..4 {
+                let mut rng = Rng::new(seed);
+                let mut case = cases::sga_sized(&mut rng, seed, d, h, w);
+                // poison 0, 1: the input; 2: a guidance; 3: both
+                let targets: &[usize] = match poison {
+                    0 | 1 => &[0],
+                    2 => &[1 + rng.range(0, 3)],
+                    _ => &[0, 1 + rng.range(0, 3)],
+                };
+                for &t in targets {
+                    let v = &mut case.inputs[t].as_mut().expect("SGA has all inputs").1;
+                    for k in 0..1 + rng.range(0, 2) {
+                        let at = rng.range(0, v.len() - 1);
+                        v[at] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][(k + poison) % 3];
+                    }
+                }
+                case.label += &format!(" poison {poison}");
+                case.check();
+                seed += 1;
+            }
+        }
+    }
+}
+
 #[test]
 fn lga_matches_reference_bit_exactly() {
     run_many(cases::lga, 2000, CASES);
