@@ -25,9 +25,9 @@
 //!    column per vector, 8×8 register transposes; blocks of 8 columns interleaved per plane,
 //!    so that a block's 8 columns of a plane are one run for the transposes in and out) and
 //!    the `left` (kept whole) and `right` (a ring of 16 columns) scans run over it, in the
-//!    same layout, vectorised over the 8 rows; every finished block
-//!    of 8 (or, on 64-byte-aligned rows with W a multiple of 16, 16) columns is transposed back
-//!    and combined with that max in the reference order into `out` (with streaming stores of
+//!    same layout, vectorised over the 8 rows; every finished block of 8 (or, on
+//!    64-byte-aligned rows with W a multiple of 16, 16) columns is transposed back and
+//!    combined with that max in the reference order into `out` (with streaming stores of
 //!    whole cache lines in the 16-column case: no read for ownership of `out`).
 //!
 //! The recurrence steps three disparities at a time, so that the d−1, d, d+1 taps rotate
@@ -505,8 +505,8 @@ mod avx2 {
     /// `m_in`; returns max_d cur[d]. The d±1 taps are carried in registers, three disparities
     /// per step so that their roles rotate through the names without register moves (the
     /// moves took the add pipes' slots). With `MERGE` (the down scan), each result is also
-    /// merged into the up vectors at `merge` ([`merge_into`]). The vectors of `c`, `prev` and `cur`
-    /// are `vs` floats apart (8: contiguous).
+    /// merged into the up vectors at `merge` ([`merge_into`]). The vectors of `c`, `prev` and
+    /// `cur` are `vs` floats apart (8: contiguous).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     unsafe fn next_col<const MERGE: bool>(
