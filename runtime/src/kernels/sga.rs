@@ -571,8 +571,9 @@ mod avx2 {
     }
 
     /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
-    /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of the next row of the scan. With
-    /// `up` (the down scan), that blocked up row becomes max(up, cur), the combine's first step.
+    /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of
+    /// the next row of the scan. With `up` (the down scan), that blocked up row becomes
+    /// max(up, cur), the combine's first step.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
