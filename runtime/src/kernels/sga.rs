@@ -764,8 +764,8 @@ mod avx2 {
         let base = |j: usize| {
             let x0 = xb + 8 * j;
             (
-                c.right.add((x0 / 8) % 2 * d * LEFT_STRIDE),
-                c.left.add(x0 / 8 * d * LEFT_STRIDE),
+                c.right.add(band_at(x0 % 16, 0, d)),
+                c.left.add(band_at(x0, 0, d)),
                 c.up.add((c.y0 * wb + x0 / 8) * d * 8),
                 c.out.add(c.y0 * w + x0),
             )
@@ -850,8 +850,8 @@ mod avx2 {
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
         let stream = w % 16 == 0 && op as usize % 64 == 0;
-        // column x of the ring: blocks of 8 columns interleaved per plane, as the left buffer
-        let slot = |x: usize| ((x / 8) % 2 * d * 8 + x % 8) * 8;
+        // column x of the ring: its two blocks in band layout, as the left buffer
+        let slot = |x: usize| band_at(x % 16, 0, d);
         let ctx = Combine {
             d,
             w,
