@@ -454,6 +454,28 @@ mod avx2 {
         }
     }
 
+    /// Start fetching rows y0 .. y0 + nr of each of the `planes` planes of `src` ([P,H,W])
+    /// into the cache: the first line of each page with a real load, the others with
+    /// prefetches. Measured on Zen 1: prefetching every line gained nothing, this 2–3% of
+    /// the whole kernel; a prefetch that misses the TLB seems to be dropped, and the planes,
+    /// H·W apart, each lie on pages of their own.
+    #[inline(always)]
+    unsafe fn fetch_rows(src: &[f32], planes: usize, hw: usize, w: usize, y0: usize, nr: usize) {
+        assert!(src.len() >= planes * hw && (y0 + nr) * w <= hw && nr > 0);
+        for p in 0..planes {
+            let r = src.as_ptr().add(p * hw + y0 * w);
+            for l in (0..nr * w).step_by(16) {
+                let a = r.add(l);
+                if l == 0 || a as usize % 4096 < 64 {
+                    std::ptr::read_volatile(a);
+                } else {
+                    _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                }
+            }
+            _mm_prefetch::<_MM_HINT_T0>(r.add(nr * w - 1) as *const i8);
+        }
+    }
+
     /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
     /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule). The
     /// vectors of `c` and `cur` are `vs` floats apart (8: contiguous).
@@ -816,9 +838,11 @@ mod avx2 {
         let vert = b.vert.as_ptr();
         // element (row i of the slice, plane dd, pixel x) of the blocked vertical rows
         let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
-        to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
+        // the weights first: they were fetched for this (see `fetch_rows`), and the band's
+        // 48-odd planes of `x` would evict them from the cache sets they share
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
+        to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
         let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
         // column x of the band input and of the left scan (both in band layout): its plane dd
         // at + dd·LEFT_STRIDE
@@ -943,6 +967,12 @@ mod avx2 {
         for y0 in (0..h).step_by(8).rev() {
             let nr = 8.min(h - y0);
             for y in (y0..y0 + nr).rev() {
+                if y == y0 {
+                    // the band's right and left weights are read only by its band transpose,
+                    // straight from DRAM: fetched now, they arrive while the last up row runs
+                    fetch_rows(g[2], 5, hw, w, y0, nr);
+                    fetch_rows(g[3], 5, hw, w, y0, nr);
+                }
                 let next = (y > 0).then_some(-(w as isize));
                 let (even, odd) = b.rows.split_at_mut(row);
                 let (cur, prev) = if y % 2 == 0 {
