@@ -5,6 +5,7 @@
 //! slices and shapes only; each adapter is a thin layer that turns its runtime's tensors into
 //! [`dafc_ops::TensorView`]s. [`Session`] loads a model on either runtime.
 
+pub mod alloc;
 pub mod kernels;
 #[cfg(feature = "ort")]
 pub mod ort;
@@ -13,6 +14,7 @@ pub mod rewrite;
 pub mod session;
 pub mod tract;
 
+pub use alloc::HugePageAlloc;
 pub use kernels::{run, run_into, Threads};
 pub use profile::{OpTime, Profile};
 pub use rewrite::RewriteReport;
