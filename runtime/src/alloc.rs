@@ -18,6 +18,10 @@
 //! memory use stays as it was. Elsewhere, or with THP off (`=never`), it is the system
 //! allocator.
 //!
+//! The kernels' own large per-call scratch is marked whatever the global allocator
+//! (`zeroed_f32`): LGA's ping-pong volume (117 MB at GANet's size), whose first-touch page
+//! faults were ~6% of a run, 256 → 241 ms for LGA ×2 on [1,193,288,528] (2 threads).
+//!
 //! A binary opts in with `#[global_allocator] static A: dafc_runtime::HugePageAlloc =
 //! dafc_runtime::HugePageAlloc;` (the `dafc` CLI does). Only Rust allocations go through it:
 //! onnxruntime allocates its own tensors (`GLIBC_TUNABLES=glibc.malloc.hugetlb=1` does the
@@ -73,6 +77,18 @@ unsafe impl GlobalAlloc for HugePageAlloc {
         advise(p, new_size);
         p
     }
+}
+
+/// A zeroed `Vec<f32>` of `n` elements whose whole 2 MB pages are marked for transparent huge
+/// pages (blocks of [`MIN_BLOCK`] or more), whichever global allocator the program uses: for
+/// the kernels' own large scratch, so that onnxruntime and Python users get it too. Zeroed
+/// memory fresh from the system is untouched until first written, so the marking takes
+/// effect at the first touch; reused memory is already on small pages, where the mark is
+/// harmless.
+pub(crate) fn zeroed_f32(n: usize) -> Vec<f32> {
+    let v = vec![0.0f32; n];
+    advise(v.as_ptr() as *mut u8, n * 4);
+    v
 }
 
 /// Mark the whole huge pages inside `[p, p + size)`. Errors (an old kernel, THP compiled out)

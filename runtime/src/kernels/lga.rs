@@ -45,7 +45,8 @@ pub fn run(
     threads: Threads,
 ) {
     let mut tmp = if iterations > 1 {
-        vec![0.0f32; out.len()]
+        // 117 MB at GANet's size: on huge pages its first-touch faults cost 1/512 as many
+        crate::alloc::zeroed_f32(out.len())
     } else {
         Vec::new()
     };
