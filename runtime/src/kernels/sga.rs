@@ -816,7 +816,8 @@ mod avx2 {
     }
 
     /// The right and left scans of rows y0 .. y0 + nr (nr ≤ 8), vectorised over the rows, and
-    /// the combine of all four directions into those rows of `out` (max(up, down) from `b.vert`).
+    /// the combine of all four directions into those rows of `out` (max(up, down) from
+    /// `b.vert`).
     ///
     /// # Safety
     /// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
@@ -838,8 +839,8 @@ mod avx2 {
         let vert = b.vert.as_ptr();
         // element (row i of the slice, plane dd, pixel x) of the blocked vertical rows
         let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
-        // the weights first: they were fetched for this (see `fetch_rows`), and the band's
-        // 48-odd planes of `x` would evict them from the cache sets they share
+        // the weights first: they were fetched for this (see `fetch_rows`), and the band's D
+        // planes of `x`, H·W apart like theirs, would evict them from the cache sets they share
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
         to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
@@ -974,6 +975,7 @@ mod avx2 {
                     fetch_rows(g[3], 5, hw, w, y0, nr);
                 }
                 let next = (y > 0).then_some(-(w as isize));
+                // rows alternate between the two slots of `b.rows`
                 let (even, odd) = b.rows.split_at_mut(row);
                 let (cur, prev) = if y % 2 == 0 {
                     (even, &odd[..])
