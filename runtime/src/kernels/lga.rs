@@ -45,7 +45,7 @@ pub fn run(
     threads: Threads,
 ) {
     let mut tmp = if iterations > 1 {
-        // 117 MB at GANet's size: on huge pages its first-touch faults cost 1/512 as many
+        // 117 MB at GANet's size: on huge pages it takes 1/512 as many first-touch faults
         crate::alloc::zeroed_f32(out.len())
     } else {
         Vec::new()
