@@ -14,6 +14,7 @@
 //! once before and once after the kernels; the table uses the better of the two. Override
 //! with `DAFC_TRIAD_GBS`, `DAFC_WRITE_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`. The
 //! cost volume, which only streams its output, is bounded by the streaming-write bandwidth.
+//! A second table compares SGA's two plans for its down scan (`sga::Plan`), each forced.
 
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
@@ -27,7 +28,7 @@ mod roofline;
 use bench_support::{measure, median};
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
-use dafc_runtime::kernels::{run_into, Threads};
+use dafc_runtime::kernels::{run_into, sga, Threads};
 use std::time::Duration;
 use support::{attrs, l1_normalise, op, random, segments, Input, Rng};
 
@@ -310,6 +311,12 @@ fn benches(full_size: bool) -> Vec<Bench> {
 }
 
 /// Per-iteration times recorded by the benchmark closures: (id, seconds).
+/// SGA's plans, measured against each other and against the one `sga::run` picks.
+const PLANS: [(&str, sga::Plan); 2] = [
+    ("stored_2t", sga::Plan::Stored),
+    ("recomputed_2t", sga::Plan::Recomputed),
+];
+
 fn env_f64(name: &str, default: f64) -> f64 {
     std::env::var(name)
         .ok()
@@ -347,6 +354,16 @@ fn main() {
         measure(&mut c, b.name, "optimized_2t", false, || {
             run_into(&b.op, &fv, out, Threads(2)).unwrap()
         });
+        if matches!(b.op, DafOp::SemiGlobalAggregation(_)) {
+            // the AVX2 path's two plans for the down scan, forced (the row above lets it choose)
+            let x = fv[0].expect("SGA has all inputs");
+            let g = [1, 2, 3, 4].map(|i| fv[i].expect("SGA has all inputs").data);
+            for (id, plan) in PLANS {
+                measure(&mut c, b.name, id, false, || {
+                    sga::run_planned(x.shape, x.data, g, out, Threads(2), plan)
+                });
+            }
+        }
         drop(buf);
         measure(&mut c, b.name, "reference", false, || {
             std::hint::black_box(b.op.reference(&sv).unwrap());
@@ -407,6 +424,20 @@ fn main() {
             bound * 1e3,
             100.0 * bound / t,
             b.note
+        );
+    }
+    println!("\n| SGA kernel, 2 threads | as run (ms) | stored (ms) | recomputed (ms) | recomputed / stored |");
+    println!("|---|---:|---:|---:|---:|");
+    for b in all
+        .iter()
+        .filter(|b| matches!(b.op, DafOp::SemiGlobalAggregation(_)))
+    {
+        let t = |id: &str| median(&format!("{}/{id}", b.name)) * 1e3;
+        let (auto, st, re) = (t("optimized_2t"), t(PLANS[0].0), t(PLANS[1].0));
+        println!(
+            "| {} | {auto:.2} | {st:.2} | {re:.2} | {:.3} |",
+            b.name,
+            re / st
         );
     }
 }

@@ -25,6 +25,7 @@
     allow(unused_mut, unused_variables, unused_imports, dead_code)
 )]
 
+mod cache;
 pub mod ccv;
 pub mod corr1d;
 pub mod deconv;

@@ -31,6 +31,14 @@
 //!    combined with that max in the reference order into `out` (with streaming stores of
 //!    whole cache lines in the 16-column case: no read for ownership of `out`).
 //!
+//! **Two plans for the down scan** ([`Plan`]). `Stored` keeps all H rows of it, a buffer as
+//! large as the slice, and reads `x` in sweep 2 again for the up rows and the band
+//! transpose. `Recomputed` keeps only the last row of every band (and its per-pixel max), and
+//! sweep 2 recomputes each band's down rows from the kept row above the band, packing the
+//! band's rows of `x` once for the down rows, the up rows and the band transpose: a third
+//! vertical scan, for a per-thread working set of one slice instead of two. [`run`] picks
+//! `Stored` while every working thread's two slices' worth fits the last-level cache.
+//!
 //! The recurrence steps three disparities at a time, so that the d−1, d, d+1 taps rotate
 //! through register names instead of being moved (the moves took the add pipes' slots on
 //! Zen 1). The per-thread buffers are leased from a per-thread cache between runs.
@@ -44,6 +52,7 @@
 //!
 //! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
 
+use super::cache;
 use super::pool;
 use super::simd;
 use super::transpose::transpose;
@@ -74,15 +83,51 @@ impl Scalar {
 enum Scratch {
     Scalar(Scalar),
     #[cfg(target_arch = "x86_64")]
-    Avx2(avx2::Lease),
+    Avx2(Box<avx2::Lease>),
+}
+
+/// Where the AVX2 path keeps the `down` scan until the combine (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plan {
+    /// [`Plan::Stored`] while every working thread's slice and down scan fit in the last-level
+    /// cache together, else [`Plan::Recomputed`].
+    Auto,
+    /// The down scan of the whole slice, in a buffer as large as the slice.
+    Stored,
+    /// Only every band's last down row, each band's down rows recomputed from the one above.
+    Recomputed,
 }
 
 /// `shape` = [N,C,D,H,W] of `x` and `out`; `g` = down, up, right, left, each [N,C,5,H,W].
 pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads: Threads) {
+    run_planned(shape, x, g, out, threads, Plan::Auto);
+}
+
+/// [`run`] with the AVX2 path's [`Plan`] chosen by the caller (the scalar path has one way).
+pub fn run_planned(
+    shape: &[usize],
+    x: &[f32],
+    g: [&[f32]; 4],
+    out: &mut [f32],
+    threads: Threads,
+    plan: Plan,
+) {
     let (d, h, w) = (shape[2], shape[3], shape[4]);
     let vol = d * h * w;
     let plane = 5 * h * w;
     let avx = simd::avx2_fma();
+    let stored = match plan {
+        Plan::Stored => true,
+        Plan::Recomputed => false,
+        Plan::Auto => {
+            // Measured on Zen 1 (8 MB L3, 2 threads): recomputing costs a third vertical scan,
+            // 9–15% on slices whose working sets fit ([1,32,48,64,128]: 1.5 MB slices), and
+            // saves 5% on GANet-deep's 4.4 MB slices and 12% on 13.8 MB ones (KITTI size),
+            // where the stored scan and the slice's second read spill to DRAM.
+            let working = pool::count(threads).min(shape[0] * shape[1]).max(1);
+            working * 2 * vol * 4 <= cache::last_level_bytes()
+        }
+    };
     pool::for_each_chunk(
         threads,
         out,
@@ -90,9 +135,9 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
         || {
             #[cfg(target_arch = "x86_64")]
             if avx {
-                return Scratch::Avx2(avx2::Lease::new(d, h, w));
+                return Scratch::Avx2(Box::new(avx2::Lease::new(d, h, w, stored)));
             }
-            let _ = avx;
+            let _ = (avx, stored);
             Scratch::Scalar(Scalar::new(d, w))
         },
         |s, i, o| {
@@ -315,10 +360,22 @@ mod avx2 {
         h: usize,
         w: usize,
         wb: usize,
-        /// the `down` scan, H blocked rows (the whole slice); sweep 2 turns each into
-        /// max(up, down)
+        /// the `down` scan, blocked rows, which sweep 2 turns into max(up, down): the whole
+        /// slice (H rows) when `stored` ([`Plan::Stored`](super::Plan)), else the current
+        /// band's 8 rows, recomputed from `ckpt`
         vert: Vec<f32>,
-        /// the `up` scan, the current and the previous blocked row
+        stored: bool,
+        /// when not `stored`: the down rows 7, 15, … (the last of every band but the last),
+        /// and the max over D per pixel of each ([⌈W/8⌉][8] each: the recurrence needs the
+        /// previous row's, which [`vrow`] keeps in `row.mrow`)
+        ckpt: Vec<f32>,
+        ckpt_max: Vec<f32>,
+        /// when not `stored`: the up scan's `row.mrow`, put aside while sweep 2 recomputes a
+        /// band's down rows, and the band's rows of `x`, packed as [`vrow`] packs them
+        up_max: Vec<f32>,
+        xpack: Vec<f32>,
+        /// the `up` scan (and, when not `stored`, sweep 1's rows between the kept ones), the
+        /// current and the previous blocked row
         rows: Vec<f32>,
         row: RowBufs,
         /// band input, left scan (band layout blocked by 8 columns, [⌈W/8⌉][D][8][8]: the
@@ -345,15 +402,21 @@ mod avx2 {
     }
 
     impl Bufs {
-        pub(super) fn new(d: usize, h: usize, w: usize) -> Self {
+        pub(super) fn new(d: usize, h: usize, w: usize, stored: bool) -> Self {
             let wb = w.div_ceil(8);
             let z = |n: usize| vec![0.0f32; n];
+            let row = wb * d * 8;
             Bufs {
                 d,
                 h,
                 w,
                 wb,
-                vert: z(h * wb * d * 8),
+                vert: z(if stored { h * row } else { 8 * row }),
+                stored,
+                ckpt: z(if stored { 0 } else { (h - 1) / 8 * row }),
+                ckpt_max: z(if stored { 0 } else { (h - 1) / 8 * wb * 8 }),
+                up_max: z(wb * 8),
+                xpack: z(if stored { 0 } else { 8 * row }),
                 rows: z(2 * wb * d * 8),
                 row: RowBufs {
                     xb: z(wb * d * 8),
@@ -379,23 +442,25 @@ mod avx2 {
 
     /// [`Bufs`] on loan from this thread's cache, returned on drop. `pool::for_each_chunk` makes
     /// a worker's buffers once per rayon job split, several times a run, and a slice's are
-    /// 1.5–3 MB: fresh ones cost their first-touch page faults every time. Only buffers of the
-    /// same (D, H, W) are reused, so their padding lanes are still zero (they only ever get
-    /// products of zero inputs and zero weights) and no stale value can turn into a NaN or a
-    /// slow denormal there; the lanes of real pixels are always written before they are read.
+    /// up to several MB: fresh ones cost their first-touch page faults every time. Only buffers
+    /// of the same (D, H, W) and plan are reused, so their padding lanes are still zero (they
+    /// only ever get products of zero inputs and zero weights) and no stale value can turn into
+    /// a NaN or a slow denormal there; the lanes of real pixels are always written before they
+    /// are read.
     pub(super) struct Lease(Option<Bufs>);
 
     impl Lease {
-        pub(super) fn new(d: usize, h: usize, w: usize) -> Lease {
+        pub(super) fn new(d: usize, h: usize, w: usize, stored: bool) -> Lease {
+            let key = (d, h, w, stored);
             let cached = CACHE
                 .try_with(|c| {
                     let mut c = c.borrow_mut();
-                    let i = c.iter().position(|b| (b.d, b.h, b.w) == (d, h, w))?;
+                    let i = c.iter().position(|b| (b.d, b.h, b.w, b.stored) == key)?;
                     Some(c.swap_remove(i))
                 })
                 .ok()
                 .flatten();
-            Lease(Some(cached.unwrap_or_else(|| Bufs::new(d, h, w))))
+            Lease(Some(cached.unwrap_or_else(|| Bufs::new(d, h, w, stored))))
         }
 
         pub(super) fn bufs(&mut self) -> &mut Bufs {
@@ -598,7 +663,8 @@ mod avx2 {
     /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
     /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of
     /// the next row of the scan. With `merge` (the up scan), that blocked down row becomes
-    /// max(cur, down), the combine's first step.
+    /// max(cur, down), the combine's first step. With `packed` = (buffer, done), the row is
+    /// packed into that buffer instead, or, if `done`, already is.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
@@ -615,14 +681,23 @@ mod avx2 {
         cur: &mut [f32],
         next: Option<isize>,
         merge: Option<&mut [f32]>,
+        packed: Option<(&mut [f32], bool)>,
     ) {
         assert!(merge.as_ref().is_none_or(|u| u.len() >= wb * d * 8));
         let merge = merge.map(|u| u.as_mut_ptr());
         assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
         assert!(cur.len() >= wb * d * 8 && prev.is_none_or(|p| p.len() >= wb * d * 8));
         let w8 = w / 8 * 8;
-        let xb = r.xb.as_mut_ptr();
-        for dd in 0..d {
+        let (xb, pack) = match packed {
+            Some((buf, done)) => {
+                assert!(buf.len() >= wb * d * 8);
+                (buf.as_mut_ptr(), !done)
+            }
+            None => (r.xb.as_mut_ptr(), true),
+        };
+        // (a range, not a filtered iterator: this loop streams `x` and is the one to keep tight)
+        let planes = if pack { d } else { 0 };
+        for dd in 0..planes {
             let src = x.as_ptr().add(dd * hw + y * w);
             prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
             for k in 0..w / 8 {
@@ -718,6 +793,44 @@ mod avx2 {
         }
     }
 
+    /// [`to_band`] of the D planes of a band's rows already packed into blocked rows
+    /// (`packed`, nr rows of `row` floats, see [`vrow`]); lanes i ≥ nr zero.
+    #[inline(always)]
+    unsafe fn to_band_packed(
+        packed: &[f32],
+        (d, wb): (usize, usize),
+        nr: usize,
+        zero: &[f32],
+        dst: &mut [f32],
+    ) {
+        let row = wb * d * 8;
+        assert!(packed.len() >= nr * row && nr <= 8 && zero.len() >= 8);
+        assert!(dst.len() >= wb * d * 64);
+        let dp = dst.as_mut_ptr();
+        let rows: [*const f32; 8] = std::array::from_fn(|i| {
+            if i < nr {
+                packed.as_ptr().add(i * row)
+            } else {
+                zero.as_ptr()
+            }
+        });
+        for k in 0..wb {
+            for p in 0..d {
+                let o = (k * d + p) * 8;
+                let v = t8x8_load(std::array::from_fn(|i| {
+                    if i < nr {
+                        rows[i].add(o)
+                    } else {
+                        rows[i]
+                    }
+                }));
+                for (j, vj) in v.iter().enumerate() {
+                    _mm256_storeu_ps(dp.add(band_at(8 * k, p, d) + 8 * j), *vj);
+                }
+            }
+        }
+    }
+
     /// Where column x, plane p of a band buffer of `planes` planes starts (its 8 rows follow):
     /// blocks of 8 columns, each [P][8 columns][8 rows]. The vectors of one column are
     /// [`LEFT_STRIDE`] floats apart.
@@ -791,7 +904,7 @@ mod avx2 {
             (
                 c.right.add(band_at(x0 % 16, 0, d)),
                 c.left.add(band_at(x0, 0, d)),
-                c.vert.add((c.y0 * wb + x0 / 8) * d * 8),
+                c.vert.add(x0 / 8 * d * 8),
                 c.out.add(c.y0 * w + x0),
             )
         };
@@ -832,18 +945,23 @@ mod avx2 {
         y0: usize,
         nr: usize,
         hw: usize,
+        v0: usize,
     ) {
         let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
-        assert!(b.vert.len() >= (y0 + nr) * wb * d * 8);
-        let vert = b.vert.as_ptr();
-        // element (row i of the slice, plane dd, pixel x) of the blocked vertical rows
+        assert!(b.vert.len() >= (v0 + nr) * wb * d * 8);
+        let vert = b.vert.as_ptr().add(v0 * wb * d * 8);
+        // element (row i of the band, plane dd, pixel x) of the blocked vertical rows
         let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
         // the weights first: they were fetched for this (see `fetch_rows`), and the band's D
         // planes of `x`, H·W apart like theirs, would evict them from the cache sets they share
         to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
         to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
-        to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
+        if b.stored {
+            to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
+        } else {
+            to_band_packed(&b.xpack, (d, wb), nr, &b.zero, &mut b.xh);
+        }
         let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
         // column x of the band input and of the left scan (both in band layout): its plane dd
         // at + dd·LEFT_STRIDE
@@ -924,7 +1042,7 @@ mod avx2 {
         for xx in w / 8 * 8..w {
             for dd in 0..d {
                 for i in 0..nr {
-                    let ud = *vert.add(blk(y0 + i, dd, xx));
+                    let ud = *vert.add(blk(i, dd, xx));
                     let rv = *ring.add(slot(xx) + dd * LEFT_STRIDE + i);
                     let lv = *lh.add(lcol(xx) + dd * LEFT_STRIDE + i);
                     *op.add(dd * hw + (y0 + i) * w + xx) = keep_max(keep_max(ud, rv), lv);
@@ -942,31 +1060,85 @@ mod avx2 {
         let (d, w, wb) = (b.d, b.w, b.wb);
         let (hw, row) = (h * w, wb * d * 8);
         let dims = (d, w, wb);
-        assert!(x.len() == d * hw && out.len() == d * hw && b.vert.len() == h * row);
-        // Sweep 1: down (top → bottom), each row straight into its place in `b.vert`. It reads
-        // `x` for the first time, mostly from DRAM: in ascending addresses, which the hardware
-        // prefetchers follow better than the descending rows of an up sweep (3% faster).
-        for y in 0..h {
-            let (head, tail) = b.vert.split_at_mut(y * row);
-            let prev = (y > 0).then(|| &head[(y - 1) * row..]);
+        let stored = b.stored;
+        assert!(x.len() == d * hw && out.len() == d * hw);
+        assert!(b.vert.len() == if stored { h * row } else { 8 * row });
+        assert!(b.ckpt.len() == if stored { 0 } else { (h - 1) / 8 * row });
+        // Sweep 1: down (top → bottom). It reads `x` for the first time, mostly from DRAM: in
+        // ascending addresses, which the hardware prefetchers follow better than the
+        // descending rows of an up sweep (3% faster). When not `stored`, only the last row of
+        // every band but the last is kept (`ckpt`), and the last band is left to sweep 2.
+        let is_ckpt = |y: usize| (y + 1) % 8 == 0 && y + 1 < h;
+        let rows1 = if stored { h } else { (h - 1) / 8 * 8 };
+        for y in 0..rows1 {
             let next = (y + 1 < h).then_some(w as isize);
+            let (prev, cur): (Option<&[f32]>, &mut [f32]) = if stored {
+                // each row straight into its place in `b.vert`
+                let (head, tail) = b.vert.split_at_mut(y * row);
+                ((y > 0).then(|| &head[(y - 1) * row..]), &mut tail[..row])
+            } else {
+                // the rows between alternate between the two slots of `b.rows`
+                let (even, odd) = b.rows.split_at_mut(row);
+                let (cur, prev) = if y % 2 == 0 {
+                    (even, &odd[..])
+                } else {
+                    (odd, &even[..])
+                };
+                if is_ckpt(y) {
+                    (Some(prev), &mut b.ckpt[y / 8 * row..][..row])
+                } else if y > 0 && is_ckpt(y - 1) {
+                    (Some(&b.ckpt[(y - 1) / 8 * row..][..row]), cur)
+                } else {
+                    ((y > 0).then_some(prev), cur)
+                }
+            };
             vrow(
-                &mut b.row,
-                dims,
-                x,
-                g[0],
-                y,
-                hw,
-                prev,
-                &mut tail[..row],
-                next,
-                None,
+                &mut b.row, dims, x, g[0], y, hw, prev, cur, next, None, None,
             );
+            if !stored && is_ckpt(y) {
+                b.ckpt_max[y / 8 * wb * 8..][..wb * 8].copy_from_slice(&b.row.mrow);
+            }
         }
-        // Sweep 2: bands of 8 rows bottom → top: the up rows, then the band's right and left
-        // scans and the combine into `out`.
+        // Sweep 2: bands of 8 rows bottom → top: (when not `stored`) the band's down rows again,
+        // from the kept row above it, packing `x` into `b.xpack` on the way, then the up rows
+        // (from `b.xpack`), then the band's right and left scans and the combine into `out`.
         for y0 in (0..h).step_by(8).rev() {
             let nr = 8.min(h - y0);
+            // the band's first row in `b.vert`
+            let v0 = if stored { y0 } else { 0 };
+            if !stored {
+                // `row.mrow`: the max of the row above the band; the up scan's is kept aside
+                std::mem::swap(&mut b.row.mrow, &mut b.up_max);
+                if y0 > 0 {
+                    b.row
+                        .mrow
+                        .copy_from_slice(&b.ckpt_max[(y0 / 8 - 1) * wb * 8..][..wb * 8]);
+                }
+                for y in y0..y0 + nr {
+                    let (head, tail) = b.vert.split_at_mut((y - y0) * row);
+                    let prev = if y > y0 {
+                        Some(&head[(y - y0 - 1) * row..])
+                    } else {
+                        (y0 > 0).then(|| &b.ckpt[(y0 / 8 - 1) * row..][..row])
+                    };
+                    let next = (y + 1 < y0 + nr).then_some(w as isize);
+                    let xp = Some((&mut b.xpack[(y - y0) * row..][..row], false));
+                    vrow(
+                        &mut b.row,
+                        dims,
+                        x,
+                        g[0],
+                        y,
+                        hw,
+                        prev,
+                        &mut tail[..row],
+                        next,
+                        None,
+                        xp,
+                    );
+                }
+                std::mem::swap(&mut b.row.mrow, &mut b.up_max);
+            }
             for y in (y0..y0 + nr).rev() {
                 if y == y0 {
                     // the band's right and left weights are read only by its band transpose,
@@ -982,6 +1154,7 @@ mod avx2 {
                 } else {
                     (odd, &even[..])
                 };
+                let vy = v0 + y - y0;
                 vrow(
                     &mut b.row,
                     dims,
@@ -992,10 +1165,11 @@ mod avx2 {
                     (y + 1 < h).then_some(prev),
                     cur,
                     next,
-                    Some(&mut b.vert[y * row..(y + 1) * row]),
+                    Some(&mut b.vert[vy * row..(vy + 1) * row]),
+                    (!stored).then(|| (&mut b.xpack[(y - y0) * row..][..row], true)),
                 );
             }
-            hband(b, x, g[2], g[3], out, y0, nr, hw);
+            hband(b, x, g[2], g[3], out, y0, nr, hw, v0);
         }
         // Streaming stores are weakly ordered: make them visible before the slice is handed
         // back (another thread may read `out` next).

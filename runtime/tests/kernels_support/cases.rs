@@ -17,6 +17,15 @@ impl Case {
         let inputs: Vec<Option<&Input>> = self.inputs.iter().map(|i| i.as_ref()).collect();
         check(&self.op, &inputs, self.agreement, &self.label);
     }
+
+    /// [`Case::check`] of the optimized kernel as `run` calls it (see [`check_with`]).
+    pub fn check_with(
+        &self,
+        run: impl Fn(&[Option<TensorView>], &mut [f32], Threads) -> Result<(), String>,
+    ) {
+        let inputs: Vec<Option<&Input>> = self.inputs.iter().map(|i| i.as_ref()).collect();
+        check_with(&self.op, &inputs, self.agreement, &self.label, run);
+    }
 }
 
 /// A spatial size: often tiny or odd, sometimes wide enough for several SIMD chunks.

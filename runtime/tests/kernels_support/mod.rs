@@ -110,6 +110,20 @@ pub enum Agreement {
 /// Run `op` through the reference kernel and through the optimized kernel at 1 and 2 threads
 /// (into NaN-filled buffers, so every element must be written) and compare.
 pub fn check(op: &DafOp, inputs: &[Option<&Input>], agreement: Agreement, label: &str) {
+    let run = |views: &[Option<TensorView>], out: &mut [f32], threads| {
+        run_into(op, views, out, threads).map_err(|e| e.to_string())
+    };
+    check_with(op, inputs, agreement, label, run);
+}
+
+/// [`check`] of an optimized kernel called by `run` (views of the inputs, the output, threads).
+pub fn check_with(
+    op: &DafOp,
+    inputs: &[Option<&Input>],
+    agreement: Agreement,
+    label: &str,
+    run: impl Fn(&[Option<TensorView>], &mut [f32], Threads) -> Result<(), String>,
+) {
     let views: Vec<Option<TensorView>> = inputs.iter().map(|i| i.map(|i| i.view())).collect();
     let want = op
         .reference(&views)
@@ -125,7 +139,7 @@ pub fn check(op: &DafOp, inputs: &[Option<&Input>], agreement: Agreement, label:
         for (align, off) in [("aligned", line), ("misaligned", line + 1)] {
             let got = &mut buf[off..off + n];
             got.fill(f32::NAN);
-            run_into(op, &views, got, Threads(threads)).unwrap_or_else(|e| panic!("{label}: {e}"));
+            run(&views, got, Threads(threads)).unwrap_or_else(|e| panic!("{label}: {e}"));
             for (i, (g, w)) in got.iter().zip(&want.data).enumerate() {
                 let ok = match agreement {
                     Agreement::Exact => g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()),
