@@ -15,6 +15,7 @@
 //! thread running it); the error vs a direct convolution is ~1e-6 · |values| · sqrt(9·cin).
 
 use super::grid::{Block, Grid};
+use super::parts::Parts;
 use super::scratch::{Lease, Scratch};
 use super::{checks, gemm, transform, transform2d};
 use crate::kernels::pool::{self, SharedOut};
@@ -94,9 +95,36 @@ impl WinogradConv2d {
         threads: Threads,
         avx: bool,
     ) -> Result<(), OpError> {
+        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
+        self.run_parts_with(x_shape, &[(x, self.cin)], out, threads, avx)
+    }
+
+    /// [`WinogradConv2d::run`] of the channel concatenation of `parts` ((data, channels) in
+    /// channel order, each [n, channels, h, w]), read in place; `x_shape` is the shape of the
+    /// concatenation.
+    pub fn run_parts(
+        &self,
+        x_shape: [usize; 4],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+    ) -> Result<(), OpError> {
+        self.run_parts_with(x_shape, parts, out, threads, simd::avx2_fma())
+    }
+
+    pub(crate) fn run_parts_with(
+        &self,
+        x_shape: [usize; 4],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError> {
         let avx = avx && simd::avx2_fma();
         let [n, _, h, w] = x_shape;
-        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
+        let xlen = parts.iter().map(|p| p.0.len()).sum();
+        checks::run_args(OP, &x_shape, self.cin, self.cout, xlen, out.len())?;
+        let x = Parts::new(OP, parts, n, h * w, self.cin)?;
         if out.is_empty() {
             return Ok(());
         }
@@ -120,7 +148,7 @@ impl WinogradConv2d {
             |s, item| {
                 let s: &mut Scratch = s;
                 let b = grid.block(item);
-                self.input_block(&grid, &b, x, s, avx);
+                self.input_block(&grid, &b, &x, s, avx);
                 let ts = b.rows * b.lp;
                 let (cin, cout, panels) = (self.cin, self.cout, self.panels);
                 gemm::block(POINTS, &self.u, cin, cout, panels, &s.v, &mut s.m, ts, avx);
@@ -131,7 +159,7 @@ impl WinogradConv2d {
     }
 
     /// Compiled with AVX2 enabled so the per-row helpers inline (as in the 3-D kernel).
-    fn input_block(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+    fn input_block(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch, avx: bool) {
         #[cfg(target_arch = "x86_64")]
         if avx {
             // SAFETY: `avx` is only true where AVX2+FMA were detected; the body is safe code.
@@ -142,7 +170,7 @@ impl WinogradConv2d {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch) {
+    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch) {
         self.input_block_impl(g, b, x, s, true);
     }
 
@@ -163,7 +191,7 @@ impl WinogradConv2d {
 
     /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
     #[inline(always)]
-    fn input_block_impl(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+    fn input_block_impl(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch, avx: bool) {
         let (h, w) = (g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pw = 2 * lp + 2;
@@ -171,7 +199,7 @@ impl WinogradConv2d {
         let k0 = usize::from(b.tx0 == 0);
         let k1 = pw.min(w + 1 - 2 * b.tx0);
         for c in 0..self.cin {
-            let xc = &x[(b.ni * self.cin + c) * h * w..][..h * w];
+            let xc = x.channel(b.ni, c);
             for r in 0..b.rows {
                 let ty = b.ty0 + r;
                 // Patch row py = Bᵀ along y of the four input rows 2·ty − 1 + iy.

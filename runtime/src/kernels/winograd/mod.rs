@@ -25,6 +25,7 @@ mod checks;
 mod conv2d;
 mod gemm;
 mod grid;
+mod parts;
 mod scratch;
 mod transform;
 mod transform2d;
@@ -42,6 +43,7 @@ use super::pool::{self, SharedOut};
 use super::{simd, Threads};
 use dafc_ops::OpError;
 use grid::{Block, Grid};
+use parts::Parts;
 use scratch::{Lease, Scratch};
 
 const OP: &str = "WinogradConv3d";
@@ -116,9 +118,36 @@ impl WinogradConv3d {
         threads: Threads,
         avx: bool,
     ) -> Result<(), OpError> {
+        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
+        self.run_parts_with(x_shape, &[(x, self.cin)], out, threads, avx)
+    }
+
+    /// [`WinogradConv3d::run`] of the channel concatenation of `parts` ((data, channels) in
+    /// channel order, each [n, channels, d, h, w]), read in place; `x_shape` is the shape of
+    /// the concatenation.
+    pub fn run_parts(
+        &self,
+        x_shape: [usize; 5],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+    ) -> Result<(), OpError> {
+        self.run_parts_with(x_shape, parts, out, threads, simd::avx2_fma())
+    }
+
+    pub(crate) fn run_parts_with(
+        &self,
+        x_shape: [usize; 5],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError> {
         let avx = avx && simd::avx2_fma();
         let [n, _, d, h, w] = x_shape;
-        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
+        let xlen = parts.iter().map(|p| p.0.len()).sum();
+        checks::run_args(OP, &x_shape, self.cin, self.cout, xlen, out.len())?;
+        let x = Parts::new(OP, parts, n, d * h * w, self.cin)?;
         if out.is_empty() {
             return Ok(());
         }
@@ -143,7 +172,7 @@ impl WinogradConv3d {
             |s, item| {
                 let s: &mut Scratch = s;
                 let b = grid.block(item);
-                self.input_block(&grid, &b, x, s, avx);
+                self.input_block(&grid, &b, &x, s, avx);
                 let ts = b.rows * b.lp;
                 let (cin, cout, panels) = (self.cin, self.cout, self.panels);
                 gemm::block(64, &self.u, cin, cout, panels, &s.v, &mut s.m, ts, avx);
@@ -156,7 +185,7 @@ impl WinogradConv3d {
     /// The transforms call small helpers per row; compiling the whole block loop with AVX2
     /// enabled lets them inline (a `target_feature` function cannot inline into a caller
     /// without it).
-    fn input_block(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+    fn input_block(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch, avx: bool) {
         #[cfg(target_arch = "x86_64")]
         if avx {
             // SAFETY: `avx` is only true where AVX2+FMA were detected; the body is safe code.
@@ -167,7 +196,7 @@ impl WinogradConv3d {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch) {
+    unsafe fn input_block_avx2(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch) {
         self.input_block_impl(g, b, x, s, true);
     }
 
@@ -188,7 +217,7 @@ impl WinogradConv3d {
 
     /// `V[p][c][r·lp + j]` for every input channel c and tile (row r, tile j) of the block.
     #[inline(always)]
-    fn input_block_impl(&self, g: &Grid, b: &Block, x: &[f32], s: &mut Scratch, avx: bool) {
+    fn input_block_impl(&self, g: &Grid, b: &Block, x: &Parts, s: &mut Scratch, avx: bool) {
         let (d, h, w) = (g.d, g.h, g.w);
         let (lp, ts) = (b.lp, b.rows * b.lp);
         let pw = 2 * lp + 2;
@@ -196,7 +225,7 @@ impl WinogradConv3d {
         let k0 = usize::from(b.tx0 == 0);
         let k1 = pw.min(w + 1 - 2 * b.tx0);
         for c in 0..self.cin {
-            let xc = &x[(b.ni * self.cin + c) * d * h * w..][..d * h * w];
+            let xc = x.channel(b.ni, c);
             for r in 0..b.rows {
                 let ty = b.ty0 + r;
                 // Patch row (pz·4 + py) = Bᵀ along z and y of the 4×4 input rows

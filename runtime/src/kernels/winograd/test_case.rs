@@ -275,3 +275,14 @@ pub(super) fn input_of(e: OpError, op: &str) -> &'static str {
         other => panic!("unexpected error {other:?}"),
     }
 }
+
+/// `x` ([n, c, spatial…]) split along the channels at `at`: the two parts of a concatenation.
+pub(super) fn split_channels(x: &[f32], n: usize, c: usize, at: usize) -> [Vec<f32>; 2] {
+    let plane = x.len() / (n * c);
+    let mut parts = [Vec::new(), Vec::new()];
+    for item in x.chunks_exact(c * plane) {
+        parts[0].extend_from_slice(&item[..at * plane]);
+        parts[1].extend_from_slice(&item[at * plane..]);
+    }
+    parts
+}
