@@ -124,30 +124,31 @@ def library_serves_many_sessions(lib, ops_dir):
     return "3 more sessions share the library"
 
 
-def optimized_model(lib, dafc, reference):
-    """`dafc optimize` output (WinogradConv3d in ai.dafstereo.runtime) under Python onnxruntime
-    with the library, against the real PyTorch output of the gcnet fixture, within the README
-    section 6 bounds of GCNet (max 0.05, p99.9 0.02, mean 0.001 px)."""
+def optimized_model(lib, dafc, reference, variant="gcnet", op="WinogradConv3d",
+                    bounds=(0.05, 0.02, 0.001)):
+    """`dafc optimize` output (`op` in ai.dafstereo.runtime) under Python onnxruntime with the
+    library, against the real PyTorch output of the variant's fixture, within the README
+    section 6 bounds of that backbone (GCNet: max 0.05, p99.9 0.02, mean 0.001 px)."""
     import subprocess
     import tempfile
-    fixture = os.path.join(reference, "fixtures", "gcnet_none")
+    fixture = os.path.join(reference, "fixtures", f"{variant}_none")
     with tempfile.TemporaryDirectory() as tmp:
-        weights = os.path.join(tmp, "gcnet.safetensors")
-        plain, opt = os.path.join(tmp, "gcnet.onnx"), os.path.join(tmp, "gcnet.opt.onnx")
+        weights = os.path.join(tmp, f"{variant}.safetensors")
+        plain, opt = os.path.join(tmp, f"{variant}.onnx"), os.path.join(tmp, f"{variant}.opt.onnx")
         left = np.load(os.path.join(fixture, "input_left.npy"))
         h, w = left.shape[2:]
         for cmd in ([sys.executable, os.path.join(reference, "regen_weights.py"), fixture,
                      "--safetensors", weights],
-                    [dafc, "export", "gcnet", "--weights", weights, "--height", str(h),
+                    [dafc, "export", variant, "--weights", weights, "--height", str(h),
                      "--width", str(w), "-o", plain],
                     [dafc, "optimize", plain, "-o", opt]):
             r = subprocess.run(cmd, capture_output=True, text=True)
             if r.returncode != 0:
                 raise AssertionError(f"{' '.join(cmd[:3])} failed: {r.stderr}")
         n = sum(1 for node in onnx.load(opt).graph.node
-                if node.domain == "ai.dafstereo.runtime" and node.op_type == "WinogradConv3d")
+                if node.domain == "ai.dafstereo.runtime" and node.op_type == op)
         if n == 0:
-            raise AssertionError("dafc optimize wrote no WinogradConv3d node")
+            raise AssertionError(f"dafc optimize wrote no {op} node")
         feeds = {"left": left, "right": np.load(os.path.join(fixture, "input_right.npy"))}
         (got,) = session(lib, opt).run(None, feeds)
         want = np.load(os.path.join(fixture, "output.npy"))
@@ -155,9 +156,9 @@ def optimized_model(lib, dafc, reference):
             raise AssertionError(f"shape {got.shape}, expected {want.shape}")
         d = np.abs(got.astype(np.float64) - want.astype(np.float64)).ravel()
         st = (float(d.max()), float(np.percentile(d, 99.9)), float(d.mean()))
-        if not (st[0] <= 0.05 and st[1] <= 0.02 and st[2] <= 0.001):
-            raise AssertionError(f"max/p99.9/mean {st} px exceed (0.05, 0.02, 0.001)")
-        return f"{n} WinogradConv3d nodes; vs PyTorch max {st[0]:.2e} p99.9 {st[1]:.2e} mean {st[2]:.2e} px"
+        if not all(v <= b for v, b in zip(st, bounds)):
+            raise AssertionError(f"max/p99.9/mean {st} px exceed {bounds}")
+        return f"{n} {op} nodes; vs PyTorch max {st[0]:.2e} p99.9 {st[1]:.2e} mean {st[2]:.2e} px"
 
 
 def main():
@@ -185,6 +186,9 @@ def main():
         ("error bad attribute", lambda: bad_attribute(args.lib, ops_dir)),
         ("library many sessions", lambda: library_serves_many_sessions(args.lib, ops_dir)),
         ("dafc optimize model", lambda: optimized_model(args.lib, args.dafc, args.reference)),
+        # GANet-deep's concatenations read in place by the convolution after them
+        ("dafc optimize ganet", lambda: optimized_model(args.lib, args.dafc, args.reference, "ganet",
+                                                        "ConcatWinogradConv3d", (0.01, 0.01, 0.001))),
     ]
     passed = failed = 0
     for name, fn in tests:

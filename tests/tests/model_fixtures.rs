@@ -36,6 +36,13 @@ fn check(name: &str) {
             has_3d_convs,
             "{v} {backend:?}: Winograd rewrite {rw:?}"
         );
+        // The `Conv2x` blocks of GANet-deep (and of the SGA variants' guidance branch)
+        // concatenate right before a 3×3 convolution: here the convolutions reading the two
+        // parts in place meet their end-to-end oracle.
+        assert!(
+            rw.fused_concats > 0 || !(name.starts_with("ganet") || name.ends_with("-sga")),
+            "{v} {backend:?}: no concatenation read in place: {rw:?}"
+        );
         let t = std::time::Instant::now();
         let out = s
             .run(inputs.clone())
@@ -44,11 +51,12 @@ fn check(name: &str) {
         assert_eq!(shape, &oshape, "{v} {backend:?}: output shape");
         let st = stats(got, &want);
         println!(
-            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; rewrites: {} Winograd 3-D, {} Winograd 2-D, {} polyphase)",
+            "{v:14} {backend:?}: {st}  (bound {b}; {:.2} s; rewrites: {} Winograd 3-D, {} Winograd 2-D, {} polyphase, {} concatenations read in place)",
             t.elapsed().as_secs_f64(),
             rw.winograd_convs,
             rw.winograd_convs_2d,
-            rw.conv_transposes
+            rw.conv_transposes,
+            rw.fused_concats
         );
         if !within(st, b) {
             failures.push(format!("{backend:?}: {st} exceeds {b}"));

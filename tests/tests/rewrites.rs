@@ -2,8 +2,8 @@
 //! Winograd kernels, 3-D transposed convolutions on the polyphase kernel) against each runtime's own
 //! convolution (the independent oracle here; the model fixtures check them against PyTorch), on
 //! one-node models: with and without bias, with a fused Relu and with a Relu that must not be
-//! fused, odd sizes, N = 2, the networks' deconvolution geometries; the errors of malformed
-//! nodes; and `dafc optimize`.
+//! fused, odd sizes, N = 2, the networks' deconvolution geometries, a `Concat` read in place by
+//! the convolution after it; the errors of malformed nodes; and `dafc optimize`.
 
 use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
 use prost::Message;
@@ -400,4 +400,142 @@ fn dafc_optimize_writes_the_rewritten_model() {
     }
     let _ = std::fs::remove_file(plain);
     let _ = std::fs::remove_file(opt);
+}
+
+/// `Y = Conv(Concat([A, B], axis 1); W)` (3×3×3 or 3×3, stride 1, pad 1), with A `a` and B `b`
+/// as graph inputs (their channels `a[1]`, `b[1]`).
+fn concat_conv_model(a: &[usize], b: &[usize], cout: usize) -> Vec<u8> {
+    let rank = a.len();
+    let cin = a[1] + b[1];
+    let taps = 3usize.pow(rank as u32 - 2);
+    let wdims: Vec<usize> = [cout, cin].into_iter().chain(vec![3; rank - 2]).collect();
+    let w = values(cout * cin * taps, 5)
+        .into_iter()
+        .map(|v| v / ((taps * cin) as f32).sqrt())
+        .collect();
+    let mut y = a.to_vec();
+    y[1] = cout;
+    let nodes = vec![
+        NodeProto {
+            name: "cat".into(),
+            op_type: "Concat".into(),
+            input: vec!["A".into(), "B".into()],
+            output: vec!["AB".into()],
+            attribute: vec![AttributeProto {
+                name: "axis".into(),
+                r#type: AttributeType::Int as i32,
+                i: 1,
+                ..Default::default()
+            }],
+            ..Default::default()
+        },
+        NodeProto {
+            name: "conv".into(),
+            op_type: "Conv".into(),
+            input: vec!["AB".into(), "W".into()],
+            output: vec!["Y".into()],
+            attribute: vec![
+                ints("kernel_shape", &vec![3; rank - 2]),
+                ints("pads", &vec![1; 2 * (rank - 2)]),
+            ],
+            ..Default::default()
+        },
+    ];
+    ModelProto {
+        ir_version: 8,
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: 17,
+        }],
+        graph: Some(GraphProto {
+            name: "concat_conv".into(),
+            node: nodes,
+            initializer: vec![initializer("W", &wdims, w)],
+            input: vec![value_info("A", a), value_info("B", b)],
+            output: vec![value_info("Y", &y)],
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+    .encode_to_vec()
+}
+
+/// A `Concat` along the channels read only by a 3×3(×3) convolution: the rewritten convolution
+/// reads both parts in place (no `Concat` left), on both runtimes, and agrees with tract's own
+/// `Concat` + `Conv`.
+#[test]
+fn concat_read_in_place_by_the_conv() {
+    for (a, b, cout) in [
+        (vec![2, 3, 3, 4, 5], vec![2, 5, 3, 4, 5], 4),
+        (vec![1, 16, 2, 5, 9], vec![1, 16, 2, 5, 9], 8),
+        (vec![2, 3, 7, 9], vec![2, 4, 7, 9], 5),
+    ] {
+        let bytes = concat_conv_model(&a, &b, cout);
+        let inputs: Vec<NamedTensor> = vec![
+            ("A".into(), a.clone(), values(a.iter().product(), 1)),
+            ("B".into(), b.clone(), values(b.iter().product(), 2)),
+        ];
+        let session = |backend, rewrite| {
+            let opts = SessionOptions {
+                backend,
+                threads: Threads(2),
+                rewrite,
+                ..Default::default()
+            };
+            Session::from_bytes(&bytes, "concat_conv.onnx", opts).unwrap()
+        };
+        let direct = session(Backend::Tract, false).run(inputs.clone()).unwrap();
+        let tol = tolerance(&direct[0].2, a[1] + b[1]);
+        for backend in [Backend::Tract, Backend::Ort] {
+            let mut s = session(backend, true);
+            let rw = s.rewrites();
+            assert_eq!(rw.fused_concats, 1, "{a:?} {b:?} {backend:?}: {rw:?}");
+            let got = s.run(inputs.clone()).unwrap();
+            assert_eq!(
+                got[0].1, direct[0].1,
+                "{a:?} {b:?} {backend:?}: output shape"
+            );
+            let d = max_diff(&got[0].2, &direct[0].2);
+            println!("{a:?} + {b:?} {backend:?}: max |fused - tract| {d:.2e} (tol {tol:.2e})");
+            assert!(d <= tol, "{a:?} {b:?} {backend:?}: {d} > {tol}");
+        }
+    }
+}
+
+/// A `ConcatWinogradConv3d` node whose two parts disagree on a spatial size is an error that
+/// names the node and the part, on both runtimes.
+#[test]
+fn a_concat_winograd_node_with_mismatched_parts_is_an_error() {
+    let bytes = concat_conv_model(&[1, 2, 3, 3, 3], &[1, 2, 3, 3, 3], 2);
+    let mut m = ModelProto::decode(&*bytes).unwrap();
+    dafc_runtime::rewrite::rewrite(&mut m);
+    // the second part one row taller than the first
+    let g = m.graph.as_mut().unwrap();
+    assert_eq!(g.node.len(), 1, "the Concat was folded in");
+    assert_eq!(
+        g.node[0].op_type,
+        dafc_runtime::rewrite::CONCAT_WINOGRAD_CONV3D
+    );
+    g.input[1] = value_info("B", &[1, 2, 3, 4, 3]);
+    let bytes = m.encode_to_vec();
+    let inputs: Vec<NamedTensor> = vec![
+        ("A".into(), vec![1, 2, 3, 3, 3], vec![0.5; 54]),
+        ("B".into(), vec![1, 2, 3, 4, 3], vec![0.5; 72]),
+    ];
+    for backend in [Backend::Tract, Backend::Ort] {
+        let opts = SessionOptions {
+            backend,
+            ..Default::default()
+        };
+        let e = Session::from_bytes(&bytes, "bad_concat.onnx", opts)
+            .and_then(|mut s| s.run(inputs.clone()))
+            .map(|_| ())
+            .unwrap_err();
+        let e = format!("{e:#}");
+        println!("{backend:?}: {e}");
+        assert!(
+            e.contains("conv") && e.contains("ConcatWinogradConv3d") && e.contains("X1"),
+            "{backend:?}: {e}"
+        );
+    }
 }

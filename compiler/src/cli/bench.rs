@@ -71,11 +71,12 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     );
     let rw = s.rewrites();
     println!(
-        "  rewrites: {} Winograd 3×3×3 convolutions, {} Winograd 3×3 convolutions, {} polyphase transposed convolutions ({} with the Relu fused){}",
+        "  rewrites: {} Winograd 3×3×3 convolutions, {} Winograd 3×3 convolutions, {} polyphase transposed convolutions ({} with the Relu fused, {} with the Concat before them){}",
         rw.winograd_convs,
         rw.winograd_convs_2d,
         rw.conv_transposes,
         rw.fused_relus,
+        rw.fused_concats,
         if opts.rewrite { "" } else { " (--no-rewrite)" }
     );
     println!("  load {load:.3} s   warm-up {warm:.3} s");

@@ -16,7 +16,7 @@ pub fn run(a: OptimizeArgs) -> Result<i32> {
     std::fs::write(&a.output, out)
         .with_context(|| format!("cannot write {}", a.output.display()))?;
     println!(
-        "{}: {} 3×3×3 convolution(s) → {}, {} 3×3 convolution(s) → {}, {} transposed convolution(s) → {} in domain {} ({} with the Relu fused)",
+        "{}: {} 3×3×3 convolution(s) → {}, {} 3×3 convolution(s) → {}, {} transposed convolution(s) → {} in domain {} ({} with the Relu fused, {} reading the Concat before them in place as {} / {})",
         a.output.display(),
         report.winograd_convs,
         dafc_runtime::rewrite::WINOGRAD_CONV3D,
@@ -25,7 +25,10 @@ pub fn run(a: OptimizeArgs) -> Result<i32> {
         report.conv_transposes,
         dafc_runtime::rewrite::CONV_TRANSPOSE3D,
         dafc_runtime::rewrite::RUNTIME_DOMAIN,
-        report.fused_relus
+        report.fused_relus,
+        report.fused_concats,
+        dafc_runtime::rewrite::CONCAT_WINOGRAD_CONV3D,
+        dafc_runtime::rewrite::CONCAT_WINOGRAD_CONV2D,
     );
     if report.nodes() > 0 {
         println!(

@@ -34,6 +34,19 @@ impl AttrLookup for KernelInfo<'_, '_> {
     }
 }
 
+/// No attributes: every op type parses with its defaults, which is all [`Operator::inputs`]
+/// needs to know.
+struct NoAttrs;
+
+impl AttrLookup for NoAttrs {
+    fn int(&self, _: &str) -> Option<i64> {
+        None
+    }
+    fn ints(&self, _: &str) -> Option<Vec<i64>> {
+        None
+    }
+}
+
 impl Operator for RuntimeOrtOp {
     type Kernel<'attr> = RuntimeOrtKernel;
 
@@ -42,11 +55,15 @@ impl Operator for RuntimeOrtOp {
     }
 
     fn inputs(&self) -> impl IntoIterator<Item = OperatorInput> {
-        [
-            OperatorInput::required(TensorElementType::Float32),
-            OperatorInput::required(TensorElementType::Float32),
-            OperatorInput::optional(TensorElementType::Float32),
-        ]
+        // the data inputs, W, then the optional B
+        let data = match RuntimeOp::parse(self.op_type, &NoAttrs) {
+            Ok(op) => op.data_inputs().len(),
+            Err(_) => 1,
+        };
+        let f32 = TensorElementType::Float32;
+        (0..=data)
+            .map(move |_| OperatorInput::required(f32))
+            .chain([OperatorInput::optional(f32)])
     }
 
     fn outputs(&self) -> impl IntoIterator<Item = OperatorOutput> {
@@ -79,33 +96,44 @@ impl RuntimeOrtKernel {
         let (node, op_type) = (&self.node, self.op.op_type());
         let fail = |what: String| ort::Error::new(format!("node {node} ({op_type}): {what}"));
         let n = ctx.num_inputs()?;
-        let vx = ctx
-            .input(0)?
-            .ok_or_else(|| fail("input X is missing".into()))?;
-        let vw = ctx
-            .input(1)?
-            .ok_or_else(|| fail("input W is missing".into()))?;
-        let vb = if n > 2 { ctx.input(2)? } else { None };
+        let names = self.op.data_inputs();
+        let k = names.len();
+        let get = |i: usize, name: &str| {
+            ctx.input(i)?
+                .ok_or_else(|| fail(format!("input {name} is missing")))
+        };
+        let mut values = Vec::with_capacity(k + 1);
+        for (i, name) in names.iter().chain(&["W"]).enumerate() {
+            values.push(get(i, name)?);
+        }
+        let vb = if n > k + 1 { ctx.input(k + 1)? } else { None };
         let f32s =
             |name: &str, e: ort::Error| fail(format!("input {name} must be a float32 tensor: {e}"));
-        let (xs, x) = vx.try_extract_tensor::<f32>().map_err(|e| f32s("X", e))?;
-        let (ws, w) = vw.try_extract_tensor::<f32>().map_err(|e| f32s("W", e))?;
+        let mut shapes = Vec::with_capacity(k + 1);
+        let mut data = Vec::with_capacity(k + 1);
+        for (v, name) in values.iter().zip(names.iter().chain(&["W"])) {
+            let (s, d) = v.try_extract_tensor::<f32>().map_err(|e| f32s(name, e))?;
+            shapes.push(s.iter().map(|&d| d as usize).collect::<Vec<usize>>());
+            data.push(d);
+        }
         let bias = match &vb {
             Some(b) => Some(b.try_extract_tensor::<f32>().map_err(|e| f32s("B", e))?.1),
             None => None,
         };
-        let xs: Vec<usize> = xs.iter().map(|&d| d as usize).collect();
-        let ws: Vec<usize> = ws.iter().map(|&d| d as usize).collect();
+        let xs: Vec<&[usize]> = shapes[..k].iter().map(Vec::as_slice).collect();
+        let ws = &shapes[k];
         let os = self
             .op
-            .output_shape(&xs, &ws)
+            .output_shape(&xs, ws)
             .map_err(|e| ort::Error::new(format!("node {node}: {e}")))?;
         let mut out = ctx
             .output(0, os)?
             .ok_or_else(|| fail("onnxruntime gave no output buffer".into()))?;
         let (_, buf) = out.try_extract_tensor_mut::<f32>()?;
+        let x: Vec<(&[usize], &[f32])> =
+            xs.iter().copied().zip(data[..k].iter().copied()).collect();
         self.op
-            .run((&xs, x), (&ws, w), bias, buf, self.threads)
+            .run(&x, (ws, data[k]), bias, buf, self.threads)
             .map_err(|e| ort::Error::new(format!("node {node}: {e}")))
     }
 }

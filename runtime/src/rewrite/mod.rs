@@ -14,7 +14,10 @@
 //!   `ConvTranspose3d`, a polyphase kernel that tract in particular lacks.
 //!
 //! A `Relu` that is the rewritten node's only reader is folded into it, as both runtimes fold
-//! it into their own convolutions.
+//! it into their own convolutions. A `Concat` of two tensors along the channels whose only
+//! reader is a rewritten Winograd convolution is folded into it too: the convolution reads both
+//! tensors in place (GANet-deep's `Conv2x` blocks: 31 concatenations, up to 281 MB each).
+//! The model's numbers do not change: the kernel computes the same sums either way.
 
 mod conv;
 mod deconv;
@@ -35,6 +38,16 @@ pub const WINOGRAD_CONV3D: &str = "WinogradConv3d";
 /// attribute `relu` (0 or 1).
 pub const WINOGRAD_CONV2D: &str = "WinogradConv2d";
 
+/// [`WINOGRAD_CONV3D`] of the channel concatenation of its inputs `X0`, `X1` (each
+/// `[n, c_k, d, h, w]`), read in place: inputs `X0`, `X1`, `W` `[cout, c_0 + c_1, 3, 3, 3]`,
+/// optional `B`; INT attribute `relu`. Replaces a `Concat` along axis 1 read only by the
+/// convolution.
+pub const CONCAT_WINOGRAD_CONV3D: &str = "ConcatWinogradConv3d";
+
+/// [`WINOGRAD_CONV2D`] of the channel concatenation of `X0`, `X1`, as
+/// [`CONCAT_WINOGRAD_CONV3D`].
+pub const CONCAT_WINOGRAD_CONV2D: &str = "ConcatWinogradConv2d";
+
 /// The polyphase transposed convolution: inputs `X`, `W` `[cin, cout, kd, kh, kw]`, optional
 /// `B`; INTS `strides` (3), `pads` (6), `output_padding` (3), INT `relu`.
 pub const CONV_TRANSPOSE3D: &str = "ConvTranspose3d";
@@ -50,6 +63,9 @@ pub struct RewriteReport {
     pub conv_transposes: usize,
     /// Of those, how many absorbed the `Relu` after them.
     pub fused_relus: usize,
+    /// Winograd convolutions that read the two inputs of the `Concat` before them in place
+    /// ([`CONCAT_WINOGRAD_CONV3D`], [`CONCAT_WINOGRAD_CONV2D`]); the `Concat` is gone.
+    pub fused_concats: usize,
 }
 
 impl RewriteReport {
@@ -188,6 +204,20 @@ fn readers(graph: &GraphProto) -> HashMap<String, usize> {
     count
 }
 
+/// An ONNX `Concat` of two tensors along axis 1 (the channels of NCDHW / NCHW).
+fn is_channel_concat(n: &NodeProto) -> bool {
+    let axis_1 = n
+        .attribute
+        .iter()
+        .any(|a| a.name == "axis" && a.r#type() == AttributeType::Int && a.i == 1);
+    n.op_type == "Concat"
+        && is_onnx(n)
+        && axis_1
+        && n.input.len() == 2
+        && n.input.iter().all(|i| !i.is_empty())
+        && n.output.len() == 1
+}
+
 /// A node to rewrite: its new op type and attributes (without `relu`).
 struct Replacement {
     op_type: &'static str,
@@ -223,9 +253,39 @@ fn rewrite_graph(graph: &mut GraphProto) -> RewriteReport {
         .iter()
         .map(|(i, _)| relu_of.get(graph.node[*i].output[0].as_str()).copied())
         .collect();
+    // The Concat along the channels writing each tensor that only one node reads.
+    let concat_of: HashMap<&str, usize> = graph
+        .node
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| is_channel_concat(n) && readers.get(&n.output[0]) == Some(&1))
+        .map(|(k, n)| (n.output[0].as_str(), k))
+        .collect();
+    let concats: Vec<Option<usize>> = found
+        .iter()
+        .map(|(i, r)| {
+            let winograd = matches!(r.op_type, WINOGRAD_CONV3D | WINOGRAD_CONV2D);
+            winograd
+                .then(|| concat_of.get(graph.node[*i].input[0].as_str()).copied())
+                .flatten()
+        })
+        .collect();
     let mut report = RewriteReport::default();
     let mut removed = HashSet::new();
-    for ((i, r), relu) in found.into_iter().zip(relus) {
+    for (((i, mut r), relu), concat) in found.into_iter().zip(relus).zip(concats) {
+        if let Some(k) = concat {
+            // The convolution reads the Concat's two inputs; the Concat, earlier in
+            // topological order (so are its inputs), goes.
+            let parts = graph.node[k].input.clone();
+            graph.node[i].input.splice(0..1, parts);
+            removed.insert(k);
+            report.fused_concats += 1;
+            r.op_type = if r.op_type == WINOGRAD_CONV3D {
+                CONCAT_WINOGRAD_CONV3D
+            } else {
+                CONCAT_WINOGRAD_CONV2D
+            };
+        }
         if let Some(k) = relu {
             // The node takes over the Relu's output; the Relu, later in topological order, goes.
             graph.node[i].output = graph.node[k].output.clone();
@@ -233,8 +293,8 @@ fn rewrite_graph(graph: &mut GraphProto) -> RewriteReport {
             report.fused_relus += 1;
         }
         match r.op_type {
-            WINOGRAD_CONV3D => report.winograd_convs += 1,
-            WINOGRAD_CONV2D => report.winograd_convs_2d += 1,
+            WINOGRAD_CONV3D | CONCAT_WINOGRAD_CONV3D => report.winograd_convs += 1,
+            WINOGRAD_CONV2D | CONCAT_WINOGRAD_CONV2D => report.winograd_convs_2d += 1,
             _ => report.conv_transposes += 1,
         }
         let n = &mut graph.node[i];

@@ -1,7 +1,10 @@
 //! The ops of [`super::RUNTIME_DOMAIN`], independent of any runtime: attributes, output shape,
 //! evaluation through [`crate::kernels`]. The tract and onnxruntime adapters wrap this.
 
-use super::{CONV_TRANSPOSE3D, WINOGRAD_CONV2D, WINOGRAD_CONV3D};
+use super::{
+    CONCAT_WINOGRAD_CONV2D, CONCAT_WINOGRAD_CONV3D, CONV_TRANSPOSE3D, WINOGRAD_CONV2D,
+    WINOGRAD_CONV3D,
+};
 use crate::kernels::deconv::{Axis, ConvTranspose3d};
 use crate::kernels::winograd::{WinogradConv2d, WinogradConv3d};
 use crate::kernels::Threads;
@@ -16,11 +19,15 @@ pub trait AttrLookup {
 /// One parsed node of the runtime domain.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum RuntimeOp {
+    /// `concat`: the convolution of the channel concatenation of its first two inputs
+    /// ([`CONCAT_WINOGRAD_CONV3D`]), read in place
     WinogradConv3d {
         relu: bool,
+        concat: bool,
     },
     WinogradConv2d {
         relu: bool,
+        concat: bool,
     },
     ConvTranspose3d {
         strides: [usize; 3],
@@ -32,7 +39,17 @@ pub enum RuntimeOp {
 }
 
 /// The op types of the domain.
-pub const OP_TYPES: [&str; 3] = [WINOGRAD_CONV3D, WINOGRAD_CONV2D, CONV_TRANSPOSE3D];
+pub const OP_TYPES: [&str; 5] = [
+    WINOGRAD_CONV3D,
+    WINOGRAD_CONV2D,
+    CONCAT_WINOGRAD_CONV3D,
+    CONCAT_WINOGRAD_CONV2D,
+    CONV_TRANSPOSE3D,
+];
+
+/// The names of the data inputs of a one-input and of a concatenating op (errors, adapters).
+const ONE_INPUT: [&str; 1] = ["X"];
+const TWO_INPUTS: [&str; 2] = ["X0", "X1"];
 
 fn non_negative<const N: usize>(
     op: &str,
@@ -69,8 +86,16 @@ impl RuntimeOp {
             }
         };
         match op_type {
-            WINOGRAD_CONV3D => Ok(RuntimeOp::WinogradConv3d { relu }),
-            WINOGRAD_CONV2D => Ok(RuntimeOp::WinogradConv2d { relu }),
+            WINOGRAD_CONV3D => Ok(RuntimeOp::WinogradConv3d {
+                relu,
+                concat: false,
+            }),
+            WINOGRAD_CONV2D => Ok(RuntimeOp::WinogradConv2d {
+                relu,
+                concat: false,
+            }),
+            CONCAT_WINOGRAD_CONV3D => Ok(RuntimeOp::WinogradConv3d { relu, concat: true }),
+            CONCAT_WINOGRAD_CONV2D => Ok(RuntimeOp::WinogradConv2d { relu, concat: true }),
             CONV_TRANSPOSE3D => {
                 let op = CONV_TRANSPOSE3D;
                 let strides = non_negative(op, "strides", attrs.ints("strides"), [1; 3], 1)?;
@@ -104,9 +129,20 @@ impl RuntimeOp {
 
     pub fn op_type(&self) -> &'static str {
         match self {
-            RuntimeOp::WinogradConv3d { .. } => WINOGRAD_CONV3D,
-            RuntimeOp::WinogradConv2d { .. } => WINOGRAD_CONV2D,
+            RuntimeOp::WinogradConv3d { concat: false, .. } => WINOGRAD_CONV3D,
+            RuntimeOp::WinogradConv2d { concat: false, .. } => WINOGRAD_CONV2D,
+            RuntimeOp::WinogradConv3d { concat: true, .. } => CONCAT_WINOGRAD_CONV3D,
+            RuntimeOp::WinogradConv2d { concat: true, .. } => CONCAT_WINOGRAD_CONV2D,
             RuntimeOp::ConvTranspose3d { .. } => CONV_TRANSPOSE3D,
+        }
+    }
+
+    /// The names of the data inputs, which come before `W` and the optional `B`.
+    pub fn data_inputs(&self) -> &'static [&'static str] {
+        match self {
+            RuntimeOp::WinogradConv3d { concat: true, .. }
+            | RuntimeOp::WinogradConv2d { concat: true, .. } => &TWO_INPUTS,
+            _ => &ONE_INPUT,
         }
     }
 
@@ -120,8 +156,8 @@ impl RuntimeOp {
 
     pub fn relu(&self) -> bool {
         match self {
-            RuntimeOp::WinogradConv3d { relu }
-            | RuntimeOp::WinogradConv2d { relu }
+            RuntimeOp::WinogradConv3d { relu, .. }
+            | RuntimeOp::WinogradConv2d { relu, .. }
             | RuntimeOp::ConvTranspose3d { relu, .. } => *relu,
         }
     }
@@ -155,14 +191,40 @@ impl RuntimeOp {
         }
     }
 
-    /// Check `X` and `W` and give the output shape (of [`Self::rank`]).
-    pub fn output_shape(&self, x: &[usize], w: &[usize]) -> Result<Vec<usize>, OpError> {
+    /// Check the data inputs ([`Self::data_inputs`]) and `W` and give the output shape (of
+    /// [`Self::rank`]).
+    pub fn output_shape(&self, xs: &[&[usize]], w: &[usize]) -> Result<Vec<usize>, OpError> {
         let op = self.op_type();
         let input = |input: &'static str, problem: String| OpError::Input { op, input, problem };
         let rank = self.rank();
-        if x.len() != rank {
-            return Err(input("X", format!("must have rank {rank}, found {x:?}")));
+        let names = self.data_inputs();
+        if xs.len() != names.len() {
+            return Err(input(
+                names[0],
+                format!("takes {} data inputs, got {}", names.len(), xs.len()),
+            ));
         }
+        for (x, name) in xs.iter().zip(names) {
+            if x.len() != rank {
+                return Err(input(name, format!("must have rank {rank}, found {x:?}")));
+            }
+        }
+        // a concatenation along the channels: every other axis agrees
+        let x0 = xs[0];
+        for (x, name) in xs.iter().zip(names).skip(1) {
+            if x[0] != x0[0] || x[2..] != x0[2..] {
+                return Err(input(
+                    name,
+                    format!(
+                        "shape {x:?} must match {} {x0:?} on every axis but the channels",
+                        names[0]
+                    ),
+                ));
+            }
+        }
+        let mut x = x0.to_vec();
+        x[1] = xs.iter().map(|x| x[1]).sum();
+        let x = &x[..];
         let bad_w = || {
             input(
                 "W",
@@ -192,34 +254,41 @@ impl RuntimeOp {
         }
     }
 
-    /// Evaluate into `out` (of [`Self::output_shape`]'s size).
+    /// Evaluate into `out` (of [`Self::output_shape`]'s size); `xs` are the data inputs
+    /// (shape, data).
     pub fn run(
         &self,
-        x: (&[usize], &[f32]),
+        xs: &[(&[usize], &[f32])],
         w: (&[usize], &[f32]),
         bias: Option<&[f32]>,
         out: &mut [f32],
         threads: Threads,
     ) -> Result<(), OpError> {
-        self.output_shape(x.0, w.0)?;
-        if let RuntimeOp::WinogradConv2d { relu } = self {
-            let xs: [usize; 4] = x.0.try_into().expect("checked by output_shape");
-            // As for the 3-D op: the weight transform is a tiny share of the work.
-            return WinogradConv2d::new(w.1, w.0[0], w.0[1], bias, *relu)?
-                .run(xs, x.1, out, threads);
-        }
-        let xs: [usize; 5] = x.0.try_into().expect("checked by output_shape");
+        let shapes: Vec<&[usize]> = xs.iter().map(|x| x.0).collect();
+        self.output_shape(&shapes, w.0)?;
+        // the shape of the (concatenated) input
+        let mut x_shape = xs[0].0.to_vec();
+        x_shape[1] = xs.iter().map(|x| x.0[1]).sum();
+        let parts: Vec<(&[f32], usize)> = xs.iter().map(|x| (x.1, x.0[1])).collect();
         match self {
-            RuntimeOp::WinogradConv3d { relu } => {
+            RuntimeOp::WinogradConv2d { relu, .. } => {
+                let s: [usize; 4] = x_shape.try_into().expect("checked by output_shape");
+                // As for the 3-D op: the weight transform is a tiny share of the work.
+                WinogradConv2d::new(w.1, w.0[0], w.0[1], bias, *relu)?
+                    .run_parts(s, &parts, out, threads)
+            }
+            RuntimeOp::WinogradConv3d { relu, .. } => {
+                let s: [usize; 5] = x_shape.try_into().expect("checked by output_shape");
                 // The weight transform is ~0.1% of a convolution's work: done per run, so the
                 // op stays a pure function of its inputs.
-                WinogradConv3d::new(w.1, w.0[0], w.0[1], bias, *relu)?.run(xs, x.1, out, threads)
+                WinogradConv3d::new(w.1, w.0[0], w.0[1], bias, *relu)?
+                    .run_parts(s, &parts, out, threads)
             }
-            RuntimeOp::WinogradConv2d { .. } => unreachable!("handled above"),
             RuntimeOp::ConvTranspose3d { relu, .. } => {
+                let s: [usize; 5] = x_shape.try_into().expect("checked by output_shape");
                 let axes = self.axes(&w.0[2..]).expect("a transposed convolution");
                 ConvTranspose3d::new(w.1, w.0[0], w.0[1], axes, bias, *relu)?
-                    .run(xs, x.1, out, threads)
+                    .run(s, xs[0].1, out, threads)
             }
         }
     }

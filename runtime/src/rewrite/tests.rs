@@ -101,7 +101,8 @@ fn rewrites_eligible_convs_and_fuses_a_sole_relu() {
             winograd_convs: 2,
             winograd_convs_2d: 0,
             conv_transposes: 0,
-            fused_relus: 1
+            fused_relus: 1,
+            fused_concats: 0,
         }
     );
     // c2 has two readers: its Relu stays.
@@ -312,7 +313,8 @@ fn rewrites_eligible_2d_convs_next_to_3d_ones() {
             winograd_convs: 1,
             winograd_convs_2d: 2,
             conv_transposes: 0,
-            fused_relus: 1
+            fused_relus: 1,
+            fused_concats: 0,
         }
     );
     assert_eq!(r.nodes(), 3);
@@ -395,4 +397,104 @@ fn wide_2d_convolutions_stay_with_the_runtime() {
         &["a", "b"],
     );
     assert_eq!(rewrite(&mut m).winograd_convs_2d, 1);
+}
+
+fn int(name: &str, i: i64) -> AttributeProto {
+    AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Int as i32,
+        i,
+        ..Default::default()
+    }
+}
+
+fn concat(ins: &[&str], out: &str, axis: i64) -> NodeProto {
+    node("Concat", ins, out, vec![int("axis", axis)])
+}
+
+fn inputs_of(m: &ModelProto, out: &str) -> Vec<String> {
+    let g = m.graph.as_ref().unwrap();
+    let n = g.node.iter().find(|n| n.output[0] == out).unwrap();
+    n.input.clone()
+}
+
+#[test]
+fn fuses_a_channel_concat_read_only_by_a_winograd_conv() {
+    let mut m = model(
+        vec![
+            concat(&["a", "b"], "cat", 1),
+            conv("cat", "w", "c", 1, 1),
+            node("Relu", &["c"], "y", vec![]),
+        ],
+        vec![weight("w", &[4, 6, 3, 3, 3])],
+        &["y"],
+    );
+    let r = rewrite(&mut m);
+    assert_eq!(
+        (r.winograd_convs, r.fused_concats, r.fused_relus),
+        (1, 1, 1)
+    );
+    assert_eq!(
+        ops(&m),
+        vec![(CONCAT_WINOGRAD_CONV3D.to_string(), "y".to_string(), 1)]
+    );
+    assert_eq!(inputs_of(&m, "y"), ["a", "b", "w"]);
+
+    // 2-D, with a bias
+    let mut c2 = conv("cat", "w", "y", 1, 1);
+    c2.input.push("bias".into());
+    c2.attribute[0] = ints("kernel_shape", &[3, 3]);
+    c2.attribute[1] = ints("strides", &[1, 1]);
+    c2.attribute[2] = ints("pads", &[1; 4]);
+    c2.attribute[3] = ints("dilations", &[1, 1]);
+    let mut m = model(
+        vec![concat(&["a", "b"], "cat", 1), c2],
+        vec![weight("w", &[4, 6, 3, 3])],
+        &["y"],
+    );
+    assert_eq!(rewrite(&mut m).fused_concats, 1);
+    assert_eq!(
+        ops(&m),
+        vec![(CONCAT_WINOGRAD_CONV2D.to_string(), "y".to_string(), 0)]
+    );
+    assert_eq!(inputs_of(&m, "y"), ["a", "b", "w", "bias"]);
+}
+
+#[test]
+fn keeps_concats_the_conv_cannot_read_in_place() {
+    let cases = [
+        // another reader of the concatenation
+        (
+            vec![
+                concat(&["a", "b"], "cat", 1),
+                conv("cat", "w", "c", 1, 1),
+                node("Add", &["c", "cat"], "y", vec![]),
+            ],
+            1,
+        ),
+        // not along the channels
+        (
+            vec![concat(&["a", "b"], "cat", 2), conv("cat", "w", "y", 1, 1)],
+            1,
+        ),
+        // three parts
+        (
+            vec![
+                concat(&["a", "b", "e"], "cat", 1),
+                conv("cat", "w", "y", 1, 1),
+            ],
+            1,
+        ),
+        // a convolution that stays tract's (stride 2)
+        (
+            vec![concat(&["a", "b"], "cat", 1), conv("cat", "w", "y", 2, 1)],
+            0,
+        ),
+    ];
+    for (nodes, convs) in cases {
+        let mut m = model(nodes, vec![weight("w", &[4, 6, 3, 3, 3])], &["y"]);
+        let r = rewrite(&mut m);
+        assert_eq!((r.winograd_convs, r.fused_concats), (convs, 0));
+        assert!(ops(&m).iter().any(|(op, _, _)| op == "Concat"));
+    }
 }

@@ -12,7 +12,8 @@ use tract_onnx::pb::NodeProto;
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::internal::*;
 
-/// One rewritten node: inputs `X`, `W` and optionally `B`.
+/// One rewritten node: its data inputs ([`RuntimeOp::data_inputs`]: `X`, or `X0`, `X1`),
+/// `W` and optionally `B`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RuntimeTractOp {
     /// The ONNX node name, for error messages.
@@ -50,14 +51,17 @@ pub(crate) fn build(
         node.op_type,
         node.domain
     );
-    ensure!(
-        (2..=3).contains(&node.input.len()) && node.input.iter().all(|i| !i.is_empty()),
-        "node {label} ({}): takes inputs X, W and optionally B, got {}",
-        node.op_type,
-        node.input.len()
-    );
     let op = RuntimeOp::parse(&node.op_type, &ProtoAttrs(node))
         .map_err(|e| format_err!("node {label}: {e}"))?;
+    let data = op.data_inputs();
+    ensure!(
+        (data.len() + 1..=data.len() + 2).contains(&node.input.len())
+            && node.input.iter().all(|i| !i.is_empty()),
+        "node {label} ({}): takes inputs {}, W and optionally B, got {}",
+        node.op_type,
+        data.join(", "),
+        node.input.len()
+    );
     let op = RuntimeTractOp {
         node: label,
         op,
@@ -67,9 +71,11 @@ pub(crate) fn build(
 }
 
 impl RuntimeTractOp {
-    /// The output shape; `X` may have symbolic dims, `W` must be concrete.
-    fn output_shape(&self, x: &[TDim], w: &[TDim]) -> TractResult<TVec<TDim>> {
+    /// The output shape from the data inputs' shapes `xs` (which may have symbolic dims) and
+    /// `W`'s (which must be concrete).
+    fn output_shape(&self, xs: &[&[TDim]], w: &[TDim]) -> TractResult<TVec<TDim>> {
         let (node, op_type) = (&self.node, self.op.op_type());
+        let x = xs.first().copied().unwrap_or_default();
         let w: Vec<usize> = w
             .iter()
             .map(|d| d.to_i64().ok().and_then(|v| usize::try_from(v).ok()))
@@ -80,16 +86,22 @@ impl RuntimeTractOp {
         let rank = self.op.rank();
         ensure!(
             x.len() == rank,
-            "node {node} ({op_type}): input X must have rank {rank}, found {x:?}"
+            "node {node} ({op_type}): input {} must have rank {rank}, found {x:?}",
+            self.op.data_inputs()[0]
         );
         // Check everything that does not depend on the symbols with a stand-in of 1 for them.
-        let probe: Vec<usize> = x
+        let probes: Vec<Vec<usize>> = xs
             .iter()
-            .map(|d| d.to_i64().map_or(1, |v| v as usize))
+            .map(|x| {
+                x.iter()
+                    .map(|d| d.to_i64().map_or(1, |v| v as usize))
+                    .collect()
+            })
             .collect();
+        let probes: Vec<&[usize]> = probes.iter().map(Vec::as_slice).collect();
         let out = self
             .op
-            .output_shape(&probe, &w)
+            .output_shape(&probes, &w)
             .map_err(|e| format_err!("node {node}: {e}"))?;
         let spatial = |i: usize| -> TDim {
             match self.op.axes(&w[2..]) {
@@ -124,7 +136,14 @@ impl EvalOp for RuntimeTractOp {
 
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
         let (node, op_type) = (&self.node, self.op.op_type());
-        let names = ["X", "W", "B"];
+        let k = self.op.data_inputs().len();
+        let names: Vec<&str> = self
+            .op
+            .data_inputs()
+            .iter()
+            .copied()
+            .chain(["W", "B"])
+            .collect();
         let mut plain = Vec::with_capacity(inputs.len());
         for t in &inputs {
             plain.push(t.try_as_plain_ram()?);
@@ -135,11 +154,14 @@ impl EvalOp for RuntimeTractOp {
                 format_err!("node {node} ({op_type}): input {name} must be float32")
             })?);
         }
-        let (xs, ws) = (inputs[0].shape(), inputs[1].shape());
+        let xs: Vec<&[usize]> = inputs[..k].iter().map(|t| t.shape()).collect();
+        let ws = inputs[k].shape();
         let out_shape = self
             .op
-            .output_shape(xs, ws)
+            .output_shape(&xs, ws)
             .map_err(|e| format_err!("node {node}: {e}"))?;
+        let x: Vec<(&[usize], &[f32])> =
+            xs.iter().copied().zip(data[..k].iter().copied()).collect();
         // SAFETY: the kernels write every element of `out` (their contract) before anyone
         // reads it; on an error the tensor is dropped unread.
         let mut out = unsafe { Tensor::uninitialized::<f32>(&out_shape)? };
@@ -147,9 +169,9 @@ impl EvalOp for RuntimeTractOp {
             let mut o = out.try_as_plain_ram_mut()?;
             self.op
                 .run(
-                    (xs, data[0]),
-                    (ws, data[1]),
-                    data.get(2).copied(),
+                    &x,
+                    (ws, data[k]),
+                    data.get(k + 1).copied(),
                     o.as_slice_mut::<f32>()?,
                     self.threads,
                 )
@@ -179,7 +201,17 @@ impl TypedOp for RuntimeTractOp {
                 f.datum_type
             );
         }
-        let shape = self.output_shape(inputs[0].shape.dims(), inputs[1].shape.dims())?;
+        let k = self.op.data_inputs().len();
+        ensure!(
+            inputs.len() > k,
+            "node {} ({}): takes {} data inputs and W, got {} inputs",
+            self.node,
+            self.op.op_type(),
+            k,
+            inputs.len()
+        );
+        let xs: Vec<&[TDim]> = inputs[..k].iter().map(|f| f.shape.dims()).collect();
+        let shape = self.output_shape(&xs, inputs[k].shape.dims())?;
         Ok(tvec!(f32::fact(shape)))
     }
 }
@@ -204,11 +236,21 @@ impl Expansion for RuntimeInference {
             s.equals(&i.datum_type, f32::datum_type())?;
         }
         s.equals(&outputs[0].datum_type, f32::datum_type())?;
-        s.given_2(
-            &inputs[0].shape,
-            &inputs[1].shape,
-            move |s, x: TVec<TDim>, w: TVec<TDim>| {
-                let out = self.0.output_shape(&x, &w)?;
+        // the data inputs, then W
+        let k = self.0.op.data_inputs().len();
+        ensure!(
+            inputs.len() > k,
+            "node {} ({}): takes {} data inputs and W, got {} inputs",
+            self.0.node,
+            self.0.op.op_type(),
+            k,
+            inputs.len()
+        );
+        s.given_all(
+            inputs[..=k].iter().map(|i| &i.shape),
+            move |s, shapes: Vec<TVec<TDim>>| {
+                let xs: Vec<&[TDim]> = shapes[..k].iter().map(|x| &x[..]).collect();
+                let out = self.0.output_shape(&xs, &shapes[k])?;
                 s.equals(&outputs[0].shape, ShapeFactoid::from(out.to_vec()))
             },
         )
