@@ -198,6 +198,17 @@ fn layer_model(layer: Layer, x: &[usize], cout: usize, bias: bool, tail: Tail) -
         }
     }
     let y = layer.output(x, cout);
+    encode_model("conv", nodes, inits, vec![value_info("X", x)], &y)
+}
+
+/// An opset-17 model of `nodes` with output `Y` of shape `y`, encoded.
+fn encode_model(
+    name: &str,
+    nodes: Vec<NodeProto>,
+    initializer: Vec<TensorProto>,
+    input: Vec<ValueInfoProto>,
+    y: &[usize],
+) -> Vec<u8> {
     ModelProto {
         ir_version: 8,
         opset_import: vec![OperatorSetIdProto {
@@ -205,11 +216,11 @@ fn layer_model(layer: Layer, x: &[usize], cout: usize, bias: bool, tail: Tail) -
             version: 17,
         }],
         graph: Some(GraphProto {
-            name: "conv".into(),
+            name: name.into(),
             node: nodes,
-            initializer: inits,
-            input: vec![value_info("X", x)],
-            output: vec![value_info("Y", &y)],
+            initializer,
+            input,
+            output: vec![value_info("Y", y)],
             ..Default::default()
         }),
         ..Default::default()
@@ -441,23 +452,14 @@ fn concat_conv_model(a: &[usize], b: &[usize], cout: usize) -> Vec<u8> {
             ..Default::default()
         },
     ];
-    ModelProto {
-        ir_version: 8,
-        opset_import: vec![OperatorSetIdProto {
-            domain: String::new(),
-            version: 17,
-        }],
-        graph: Some(GraphProto {
-            name: "concat_conv".into(),
-            node: nodes,
-            initializer: vec![initializer("W", &wdims, w)],
-            input: vec![value_info("A", a), value_info("B", b)],
-            output: vec![value_info("Y", &y)],
-            ..Default::default()
-        }),
-        ..Default::default()
-    }
-    .encode_to_vec()
+    let inputs = vec![value_info("A", a), value_info("B", b)];
+    encode_model(
+        "concat_conv",
+        nodes,
+        vec![initializer("W", &wdims, w)],
+        inputs,
+        &y,
+    )
 }
 
 /// A `Concat` along the channels read only by a 3×3(×3) convolution: the rewritten convolution

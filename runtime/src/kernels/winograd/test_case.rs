@@ -47,6 +47,16 @@ pub(super) trait Kernel: Sized {
         threads: Threads,
         avx: bool,
     ) -> Result<(), OpError>;
+    fn run_parts_with(
+        &self,
+        s: Self::Shape,
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError>;
+    /// The op name its errors carry.
+    const OP: &'static str;
 }
 
 impl Kernel for WinogradConv3d {
@@ -64,6 +74,17 @@ impl Kernel for WinogradConv3d {
     ) -> Result<(), OpError> {
         WinogradConv3d::run_with(self, s, x, out, threads, avx)
     }
+    fn run_parts_with(
+        &self,
+        s: [usize; 5],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError> {
+        WinogradConv3d::run_parts_with(self, s, parts, out, threads, avx)
+    }
+    const OP: &'static str = "WinogradConv3d";
 }
 
 impl Kernel for WinogradConv2d {
@@ -81,6 +102,17 @@ impl Kernel for WinogradConv2d {
     ) -> Result<(), OpError> {
         WinogradConv2d::run_with(self, s, x, out, threads, avx)
     }
+    fn run_parts_with(
+        &self,
+        s: [usize; 4],
+        parts: &[(&[f32], usize)],
+        out: &mut [f32],
+        threads: Threads,
+        avx: bool,
+    ) -> Result<(), OpError> {
+        WinogradConv2d::run_parts_with(self, s, parts, out, threads, avx)
+    }
+    const OP: &'static str = "WinogradConv2d";
 }
 
 /// Direct 3×…×3 convolution (stride 1, padding 1) in f64 with explicit zero padding, for an
@@ -285,4 +317,52 @@ pub(super) fn split_channels(x: &[f32], n: usize, c: usize, at: usize) -> [Vec<f
         parts[1].extend_from_slice(&item[at * plane..]);
     }
     parts
+}
+
+/// The convolution of a channel concatenation read in place (`run_parts`, at every split
+/// point of each shape): bit-identical to the convolution of the concatenated tensor, on both
+/// instruction sets.
+pub(super) fn check_parts<K: Kernel>(rng: &mut Lcg, shapes: &[K::Shape]) {
+    for &s in shapes {
+        let case = Case::<K>::new(rng, s, 6, true, true);
+        let (n, c) = (s.as_ref()[0], s.as_ref()[1]);
+        for at in 1..c {
+            let [a, b] = split_channels(&case.x, n, c, at);
+            for avx in [true, false] {
+                let whole = case.run(2, avx);
+                let mut out = vec![f32::NAN; case.out_len()];
+                let parts = [(&a[..], at), (&b[..], c - at)];
+                case.conv()
+                    .run_parts_with(s, &parts, &mut out, Threads(2), avx)
+                    .unwrap();
+                assert!(
+                    out.iter()
+                        .zip(&whole)
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{} {s:?} split at {at}, avx {avx}: differs from the concatenated run",
+                    K::OP
+                );
+            }
+        }
+    }
+}
+
+/// Parts whose sizes disagree with the shape `s` (≥ 5 channels) or with the channels they
+/// claim are errors naming the input.
+pub(super) fn check_part_errors<K: Kernel>(rng: &mut Lcg, s: K::Shape) {
+    let case = Case::<K>::new(rng, s, 6, false, false);
+    let (n, c) = (s.as_ref()[0], s.as_ref()[1]);
+    let [a, b] = split_channels(&case.x, n, c, 2);
+    let mut out = vec![0.0; case.out_len()];
+    let k = case.conv();
+    let run = |parts: &[(&[f32], usize)], out: &mut [f32]| {
+        k.run_parts_with(s, parts, out, Threads(1), true)
+    };
+    // fewer elements than the concatenation's shape: the whole input is wrong
+    let e = run(&[(&a, 2), (&b[..b.len() - 1], c - 2)], &mut out).unwrap_err();
+    assert_eq!(input_of(e, K::OP), "X");
+    // the right total, split at the wrong place: the first part has 2 channels, not 3
+    let e = run(&[(&a, 3), (&b, c - 3)], &mut out).unwrap_err();
+    assert_eq!(input_of(e, K::OP), "X0");
+    assert!(run(&[(&a, 2), (&b, c - 2)], &mut out).is_ok());
 }

@@ -1,12 +1,13 @@
 //! [`WinogradConv2d`] against an independent oracle, a direct 2-D convolution in f64
 //! (`test_case.rs`, which also explains the error bound).
 
-use super::test_case::{self, check_case, split_channels, Lcg};
+use super::test_case::{self, check_case, Lcg};
 use super::WinogradConv2d;
 use crate::kernels::Threads;
 use dafc_ops::OpError;
 
-type Case = test_case::Case<WinogradConv2d>;
+type K = WinogradConv2d;
+type Case = test_case::Case<K>;
 
 #[test]
 fn spatial_sizes_against_oracle() {
@@ -155,52 +156,14 @@ fn errors_name_the_input() {
     conv.run([1, 3, 0, 5], &[], &mut [], t).unwrap();
 }
 
-/// The convolution of a channel concatenation read in place (`run_parts`, every split point):
-/// bit-identical to the convolution of the concatenated tensor, on both instruction sets.
+/// A channel concatenation read in place ([`test_case::check_parts`]).
 #[test]
 fn concatenated_parts_read_in_place() {
-    let mut rng = Lcg(31);
-    for s in [[2, 5, 9, 17], [1, 7, 16, 33], [2, 2, 1, 3]] {
-        let case = Case::new(&mut rng, s, 6, true, true);
-        let (n, c) = (s[0], s[1]);
-        for at in 1..c {
-            let [a, b] = split_channels(&case.x, n, c, at);
-            for avx in [true, false] {
-                let whole = case.run(2, avx);
-                let mut out = vec![f32::NAN; case.out_len()];
-                case.conv()
-                    .run_parts_with(s, &[(&a, at), (&b, c - at)], &mut out, Threads(2), avx)
-                    .unwrap();
-                assert!(
-                    out.iter()
-                        .zip(&whole)
-                        .all(|(x, y)| x.to_bits() == y.to_bits()),
-                    "2-D {s:?} split at {at}, avx {avx}: differs from the concatenated run"
-                );
-            }
-        }
-    }
+    test_case::check_parts::<K>(&mut Lcg(31), &[[2, 5, 9, 17], [1, 7, 16, 33], [2, 2, 1, 3]]);
 }
 
-/// Parts whose sizes disagree with the shape or with the channels they claim are errors
-/// naming the input.
+/// Parts that disagree with the shape ([`test_case::check_part_errors`]).
 #[test]
 fn mismatched_parts_are_errors() {
-    let mut rng = Lcg(32);
-    let case = Case::new(&mut rng, SHAPE_FOR_PARTS, 6, false, false);
-    let s = SHAPE_FOR_PARTS;
-    let [a, b] = split_channels(&case.x, s[0], s[1], 2);
-    let mut out = vec![0.0; case.out_len()];
-    let k = case.conv();
-    // fewer elements than the concatenation's shape: the whole input is wrong
-    let short = &b[..b.len() - 1];
-    let e = k.run_parts(s, &[(&a, 2), (short, 3)], &mut out, Threads(1));
-    assert_eq!(test_case::input_of(e.unwrap_err(), "WinogradConv2d"), "X");
-    // the right total, split at the wrong place: the second part has 3 channels, not 2
-    let e = k.run_parts(s, &[(&a, 3), (&b, 2)], &mut out, Threads(1));
-    assert_eq!(test_case::input_of(e.unwrap_err(), "WinogradConv2d"), "X0");
-    let ok = k.run_parts(s, &[(&a, 2), (&b, 3)], &mut out, Threads(1));
-    assert!(ok.is_ok());
+    test_case::check_part_errors::<K>(&mut Lcg(32), [2, 5, 9, 17]);
 }
-
-const SHAPE_FOR_PARTS: [usize; 4] = [2, 5, 9, 17];
