@@ -355,6 +355,63 @@ fn the_readme_main_command_works() {
         "GCNet's softmax regression stays in 0..192"
     );
     assert!(root.join("out/disparity.png").exists());
+
+    // The same model with a KITTI PNG output and the Motorcycle ground truth (∞ = no value):
+    // the PNG holds round(256 · disparity) of the PFM, and the printed errors are the ones
+    // computed here from the PFM.
+    let reference = dafc_conformance::reference_dir().join("stereo");
+    let kitti = tmp("motorcycle_kitti.png");
+    let gt = reference.join("motorcycle_disp_gt.npy");
+    let args = [
+        "run".to_string(),
+        root.join("out/gcnet.onnx").display().to_string(),
+        "--left".into(),
+        reference.join("motorcycle_left.png").display().to_string(),
+        "--right".into(),
+        reference.join("motorcycle_right.png").display().to_string(),
+        "-o".into(),
+        kitti.display().to_string(),
+        "--gt".into(),
+        gt.display().to_string(),
+    ];
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(&kitti).unwrap(),
+    ))
+    .read_info()
+    .unwrap();
+    let mut buf = vec![0u8; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.height, info.width), (500, 741));
+    assert_eq!(
+        (info.color_type, info.bit_depth),
+        (png::ColorType::Grayscale, png::BitDepth::Sixteen)
+    );
+    for (b, d) in buf.chunks_exact(2).zip(&disp) {
+        let want = if *d == 0.0 { 1.0 } else { (d * 256.0).round() };
+        assert_eq!(f32::from(u16::from_be_bytes([b[0], b[1]])), want, "{d}");
+    }
+    let (_, truth) = dafc_formats::npy::read_f32(&gt).unwrap();
+    let valid: Vec<(f64, f64)> = disp
+        .iter()
+        .zip(&truth)
+        .filter(|(_, g)| g.is_finite() && **g > 0.0)
+        .map(|(d, g)| (f64::from(*d), f64::from(*g)))
+        .collect();
+    let epe = valid.iter().map(|(d, g)| (d - g).abs()).sum::<f64>() / valid.len() as f64;
+    let bad3 =
+        valid.iter().filter(|(d, g)| (d - g).abs() > 3.0).count() as f64 / valid.len() as f64;
+    let line = format!(
+        "({} pixels with a value): EPE {epe:.3} px, >1 px",
+        valid.len()
+    );
+    let out = stdout(&o);
+    assert!(out.contains(&line), "expected {line:?} in:\n{out}");
+    assert!(
+        out.contains(&format!(">3 px {:.2}%", 100.0 * bad3)),
+        "{out}"
+    );
 }
 
 /// `dafc run` in generic mode on a shared single-op model, and `dafc check` across the runtimes.

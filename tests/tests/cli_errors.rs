@@ -522,6 +522,45 @@ fn png_bad_header_and_overflowing_size_are_refused() {
     }
 }
 
+/// `--gt` that is not a disparity map of the left image's size, or an unknown `-o` format:
+/// refused naming the file, before the model runs.
+#[test]
+fn bad_ground_truth_and_output_format_are_refused() {
+    let model = dispnetc(false);
+    let good = write("gt_left.png", &rgb_png(8, 8));
+    let small = tmp("gt_small.npy");
+    dafc_formats::npy::write_f32(&small, &[4, 8], &[1.0; 32]).unwrap();
+    let cube = tmp("gt_cube.npy");
+    dafc_formats::npy::write_f32(&cube, &[2, 8, 8], &[1.0; 128]).unwrap();
+    let gt_run = |gt: &Path| {
+        run([
+            "run",
+            s(&model),
+            "--left",
+            s(&good),
+            "--right",
+            s(&good),
+            "--gt",
+            s(gt),
+        ])
+    };
+    assert_fails_with(&gt_run(&small), &["gt_small.npy is 4x8", "8x8"]);
+    assert_fails_with(&gt_run(&cube), &["gt_cube.npy", "[2, 8, 8]", "[H,W]"]);
+    assert_fails_with(&gt_run(&good), &["gt_left.png", "16-bit grayscale"]);
+    assert_fails_with(&gt_run(&tmp("gt.jpg")), &["gt.jpg", ".pfm, .npy or KITTI"]);
+    let o = run([
+        "run",
+        s(&model),
+        "--left",
+        s(&good),
+        "--right",
+        s(&good),
+        "-o",
+        s(&tmp("disp.tiff")),
+    ]);
+    assert_fails_with(&o, &["disp.tiff", ".pfm, .npy or .png"]);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Run time: the input does not fit the model
 

@@ -114,12 +114,17 @@ pub struct RunArgs {
     pub left: Option<PathBuf>,
     #[arg(long, requires = "left")]
     pub right: Option<PathBuf>,
-    /// Disparity output: .pfm or .npy (stereo mode).
+    /// Disparity output: .pfm, .npy, or .png (KITTI's 16-bit format: disparity · 256, 0 = none)
+    /// (stereo mode).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
     /// Colour PNG of the disparity (stereo mode).
     #[arg(long)]
     pub color: Option<PathBuf>,
+    /// Ground-truth disparity of the left image (.pfm, .npy, or KITTI .png; ∞, NaN or 0 = no
+    /// value): print the end-point error, the >1/2/3 px error rates and KITTI's D1 (stereo mode).
+    #[arg(long, requires = "left")]
+    pub gt: Option<PathBuf>,
     /// Generic mode: NAME=FILE.npy for each graph input.
     #[arg(long = "input", value_name = "NAME=FILE.npy", conflicts_with_all = ["left", "right"])]
     pub inputs: Vec<String>,

@@ -6,6 +6,7 @@
 mod args;
 mod bench;
 mod check;
+mod disparity;
 mod export;
 mod image;
 mod inspect;

@@ -1,7 +1,7 @@
 //! `dafc run`: a stereo pair to a disparity map, or any model on `.npy` inputs.
 
 use super::args::{RunArgs, RuntimeArg};
-use super::{image, stereo};
+use super::{disparity, image, stereo};
 use crate::onnx::read;
 use anyhow::{anyhow, bail, Context, Result};
 use dafc_formats::npy::{NpyArray, NpyDtype};
@@ -182,6 +182,27 @@ fn size_rule(m: &ModelProto) -> (usize, usize) {
     )
 }
 
+/// The file formats of `--output` in stereo mode, by extension.
+enum DispFormat {
+    Pfm,
+    Npy,
+    Kitti,
+}
+
+impl DispFormat {
+    fn of(path: &Path) -> Result<Self> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("pfm") => Ok(DispFormat::Pfm),
+            Some("npy") => Ok(DispFormat::Npy),
+            Some("png") => Ok(DispFormat::Kitti),
+            _ => bail!(
+                "--output {}: use a .pfm, .npy or .png (KITTI 16-bit) file",
+                path.display()
+            ),
+        }
+    }
+}
+
 fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> Result<i32> {
     let t0 = Instant::now();
     let label = a.model.display().to_string();
@@ -200,6 +221,29 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
             r.width
         );
     }
+    // the output format and the ground truth are checked before the model runs: bad
+    // arguments fail fast
+    let output = match &a.output {
+        Some(out) => Some((out, DispFormat::of(out)?)),
+        None => None,
+    };
+    let gt = match &a.gt {
+        Some(g) => {
+            let (gh, gw, gt) =
+                disparity::read_ground_truth(g).with_context(|| format!("--gt {}", g.display()))?;
+            if (gh, gw) != (l.height, l.width) {
+                bail!(
+                    "--gt {} is {gh}x{gw}, the left image {} is {}x{}",
+                    g.display(),
+                    left.display(),
+                    l.height,
+                    l.width
+                );
+            }
+            Some(gt)
+        }
+        None => None,
+    };
     let mut s = Session::from_bytes(&bytes, &label, opts)?;
     let shape = s
         .inputs()
@@ -260,11 +304,11 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
         bail!("the model's output is {oh}x{ow}, its input {h}x{w}");
     }
     let disp = stereo::crop(&disp, h, w, l.height, l.width);
-    if let Some(out) = &a.output {
-        match out.extension().and_then(|e| e.to_str()) {
-            Some("pfm") => dafc_formats::pfm::write_gray(out, l.height, l.width, &disp)?,
-            Some("npy") => dafc_formats::npy::write_f32(out, &[l.height, l.width], &disp)?,
-            _ => bail!("--output {}: use a .pfm or .npy file", out.display()),
+    if let Some((out, format)) = output {
+        match format {
+            DispFormat::Pfm => dafc_formats::pfm::write_gray(out, l.height, l.width, &disp)?,
+            DispFormat::Npy => dafc_formats::npy::write_f32(out, &[l.height, l.width], &disp)?,
+            DispFormat::Kitti => disparity::write_kitti_png(out, l.height, l.width, &disp)?,
         }
         println!("wrote {}", out.display());
     }
@@ -279,6 +323,19 @@ fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> R
         "disparity {}x{} (model input {h}x{w}): mean {mean:.2} px, max {max:.2} px",
         l.height, l.width
     );
+    if let (Some(g), Some(gt)) = (&a.gt, &gt) {
+        let e = disparity::errors(&disp, gt);
+        println!(
+            "vs ground truth {} ({} pixels with a value): EPE {:.3} px, >1 px {:.2}%, >2 px {:.2}%, >3 px {:.2}%, D1 {:.2}%",
+            g.display(),
+            e.valid,
+            e.epe,
+            100.0 * e.bad[0],
+            100.0 * e.bad[1],
+            100.0 * e.bad[2],
+            100.0 * e.d1
+        );
+    }
     println!(
         "timings: load+prepare {:.3} s, inference {:.3} s ({:?})",
         t_prep.as_secs_f64(),
