@@ -118,7 +118,6 @@ impl WinogradConv3d {
         threads: Threads,
         avx: bool,
     ) -> Result<(), OpError> {
-        checks::run_args(OP, &x_shape, self.cin, self.cout, x.len(), out.len())?;
         self.run_parts_with(x_shape, &[(x, self.cin)], out, threads, avx)
     }
 
