@@ -532,7 +532,8 @@ fn bad_ground_truth_and_output_format_are_refused() {
     dafc_formats::npy::write_f32(&small, &[4, 8], &[1.0; 32]).unwrap();
     let cube = tmp("gt_cube.npy");
     dafc_formats::npy::write_f32(&cube, &[2, 8, 8], &[1.0; 128]).unwrap();
-    let gt_run = |gt: &Path| {
+    // the pair and one more flag with its file
+    let run_with = |flag: &str, file: &Path| {
         run([
             "run",
             s(&model),
@@ -540,25 +541,19 @@ fn bad_ground_truth_and_output_format_are_refused() {
             s(&good),
             "--right",
             s(&good),
-            "--gt",
-            s(gt),
+            flag,
+            s(file),
         ])
     };
+    let gt_run = |gt: &Path| run_with("--gt", gt);
     assert_fails_with(&gt_run(&small), &["gt_small.npy is 4x8", "8x8"]);
     assert_fails_with(&gt_run(&cube), &["gt_cube.npy", "[2, 8, 8]", "[H,W]"]);
     assert_fails_with(&gt_run(&good), &["gt_left.png", "16-bit grayscale"]);
     assert_fails_with(&gt_run(&tmp("gt.jpg")), &["gt.jpg", ".pfm, .npy or KITTI"]);
-    let o = run([
-        "run",
-        s(&model),
-        "--left",
-        s(&good),
-        "--right",
-        s(&good),
-        "-o",
-        s(&tmp("disp.tiff")),
-    ]);
-    assert_fails_with(&o, &["disp.tiff", ".pfm, .npy or .png"]);
+    assert_fails_with(
+        &run_with("-o", &tmp("disp.tiff")),
+        &["disp.tiff", ".pfm, .npy or .png"],
+    );
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -28,17 +28,8 @@ pub fn write_kitti_png(path: &Path, h: usize, w: usize, disp: &[f32]) -> Result<
     for &d in disp {
         bytes.extend_from_slice(&kitti_value(d).to_be_bytes());
     }
-    let file =
-        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-    enc.set_color(png::ColorType::Grayscale);
-    enc.set_depth(png::BitDepth::Sixteen);
-    let mut wr = enc
-        .write_header()
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    wr.write_image_data(&bytes)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    let (gray, sixteen) = (png::ColorType::Grayscale, png::BitDepth::Sixteen);
+    super::image::write_png(path, h, w, gray, sixteen, &bytes)
 }
 
 /// Read a KITTI disparity PNG (16-bit grayscale) as (h, w, disparities), 0 → NaN (no value).

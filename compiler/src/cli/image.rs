@@ -121,15 +121,28 @@ pub fn write_color(path: &Path, h: usize, w: usize, disp: &[f32]) -> Result<()> 
             [0, 0, 0]
         });
     }
+    write_png(path, h, w, png::ColorType::Rgb, png::BitDepth::Eight, &rgb)
+}
+
+/// Write a `h×w` PNG of the given colour type and depth from its raw samples (16-bit samples
+/// big-endian, as PNG stores them).
+pub fn write_png(
+    path: &Path,
+    h: usize,
+    w: usize,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+) -> Result<()> {
     let file =
         std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
+    enc.set_color(color);
+    enc.set_depth(depth);
     let mut wr = enc
         .write_header()
         .with_context(|| format!("cannot write {}", path.display()))?;
-    wr.write_image_data(&rgb)
+    wr.write_image_data(data)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
