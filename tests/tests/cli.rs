@@ -412,6 +412,156 @@ fn the_readme_main_command_works() {
         out.contains(&format!(">3 px {:.2}%", 100.0 * bad3)),
         "{out}"
     );
+
+    eval_scores_every_pair(&root.join("out/gcnet.onnx"), &reference);
+}
+
+/// `[h, w, 3]` bytes of an 8-bit RGB PNG.
+fn read_rgb8(path: &Path) -> (usize, usize, Vec<u8>) {
+    let mut r = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()))
+        .read_info()
+        .unwrap();
+    let mut buf = vec![0u8; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+    buf.truncate(info.buffer_size());
+    (info.height as usize, info.width as usize, buf)
+}
+
+/// Rows y0.., columns x0.. (`h×w`) of an `iw`-wide map of `c` values per pixel.
+fn crop<T: Copy>(
+    v: &[T],
+    iw: usize,
+    c: usize,
+    (y0, x0, h, w): (usize, usize, usize, usize),
+) -> Vec<T> {
+    (y0..y0 + h)
+        .flat_map(|y| v[(y * iw + x0) * c..(y * iw + x0 + w) * c].iter().copied())
+        .collect()
+}
+
+fn write_rgb8(path: &Path, h: usize, w: usize, data: &[u8]) {
+    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut e = png::Encoder::new(f, w as u32, h as u32);
+    e.set_color(png::ColorType::Rgb);
+    e.set_depth(png::BitDepth::Eight);
+    e.write_header().unwrap().write_image_data(data).unwrap();
+}
+
+/// `dafc eval` over a list of two crops of different sizes (the dynamic model pads each by its
+/// size rule), one with a ground truth and one without: the maps it writes are those `dafc run`
+/// writes for the same pair, and the printed errors, per pair and pooled, are those computed
+/// here from the maps it wrote and the cropped ground truth.
+fn eval_scores_every_pair(model: &Path, reference: &Path) {
+    let dir = tmp("eval");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("scene/a")).unwrap();
+    std::fs::create_dir_all(dir.join("scene/b")).unwrap();
+    let (ih, iw, left) = read_rgb8(&reference.join("motorcycle_left.png"));
+    let (_, _, right) = read_rgb8(&reference.join("motorcycle_right.png"));
+    let (_, truth) = dafc_formats::npy::read_f32(reference.join("motorcycle_disp_gt.npy")).unwrap();
+    assert_eq!(truth.len(), ih * iw);
+    let crops = [("a", (150, 200, 96, 160)), ("b", (300, 400, 120, 200))];
+    let mut list = String::from("# two crops of Motorcycle\n");
+    for (i, (name, c)) in crops.iter().enumerate() {
+        let (h, w) = (c.2, c.3);
+        write_rgb8(
+            &dir.join(format!("scene/{name}/im0.png")),
+            h,
+            w,
+            &crop(&left, iw, 3, *c),
+        );
+        write_rgb8(
+            &dir.join(format!("scene/{name}/im1.png")),
+            h,
+            w,
+            &crop(&right, iw, 3, *c),
+        );
+        let gt = if i == 0 {
+            dafc_formats::npy::write_f32(
+                dir.join("scene/a/gt.npy"),
+                &[h, w],
+                &crop(&truth, iw, 1, *c),
+            )
+            .unwrap();
+            " scene/a/gt.npy"
+        } else {
+            ""
+        };
+        list += &format!("scene/{name}/im0.png scene/{name}/im1.png{gt}\n");
+    }
+    std::fs::write(dir.join("pairs.txt"), list).unwrap();
+    let o = run([
+        "eval",
+        model.to_str().unwrap(),
+        "--pairs",
+        dir.join("pairs.txt").to_str().unwrap(),
+        "--output-dir",
+        dir.join("out").to_str().unwrap(),
+        "--format",
+        "pfm",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+
+    // the first pair through `dafc run`: the same map, bit for bit
+    let single = dir.join("single.pfm");
+    let r = run([
+        "run",
+        model.to_str().unwrap(),
+        "--left",
+        dir.join("scene/a/im0.png").to_str().unwrap(),
+        "--right",
+        dir.join("scene/a/im1.png").to_str().unwrap(),
+        "-o",
+        single.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    // the stems repeat (im0): the outputs are named after the paths in the list
+    let (h, w, a) = dafc_formats::pfm::read_gray(dir.join("out/scene_a_im0.pfm")).unwrap();
+    assert_eq!((h, w), (96, 160));
+    let (_, _, b) = dafc_formats::pfm::read_gray(&single).unwrap();
+    assert!(
+        a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+        "eval and run differ"
+    );
+    let (h, w, _) = dafc_formats::pfm::read_gray(dir.join("out/scene_b_im0.pfm")).unwrap();
+    assert_eq!((h, w), (120, 200));
+
+    let gt = crop(&truth, iw, 1, crops[0].1);
+    let valid: Vec<f64> = a
+        .iter()
+        .zip(&gt)
+        .filter(|(_, g)| g.is_finite() && **g > 0.0)
+        .map(|(d, g)| (f64::from(*d) - f64::from(*g)).abs())
+        .collect();
+    assert!(valid.len() > 1000, "the crop has ground truth");
+    let epe = valid.iter().sum::<f64>() / valid.len() as f64;
+    let bad3 = valid.iter().filter(|e| **e > 3.0).count() as f64 / valid.len() as f64;
+    let figures = format!(
+        "({} pixels with a value): EPE {epe:.3} px, >1 px",
+        valid.len()
+    );
+    let lines: Vec<&str> = out.lines().collect();
+    let line_a = lines
+        .iter()
+        .find(|l| l.starts_with("[1/2] scene_a_im0 96x160 in "))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        line_a.contains(&figures) && line_a.contains(&format!(">3 px {:.2}%", 100.0 * bad3)),
+        "{line_a}"
+    );
+    assert!(out.contains("[2/2] scene_b_im0 120x200 in "), "{out}");
+    assert!(out.contains("(no ground truth)"), "{out}");
+    // one pair with a ground truth: pooled = its own figures
+    let pooled = lines
+        .iter()
+        .find(|l| l.contains("pooled"))
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        pooled.contains("1 of 2 pairs") && pooled.contains(&figures),
+        "{pooled}"
+    );
 }
 
 /// `dafc run` in generic mode on a shared single-op model, and `dafc check` across the runtimes.

@@ -674,3 +674,130 @@ fn a_size_breaking_the_rule_of_a_dynamic_model_is_refused_naming_the_rule() {
         "{out}"
     );
 }
+
+// ---------------------------------------------------------------------------------------------
+// `dafc eval`: the pair list and the folders
+
+/// Every file of every pair is checked before the model loads (the model path here does not
+/// even exist): the error names the list's line or the left image, and the missing file.
+#[test]
+fn eval_refuses_missing_files_and_bad_lists_before_loading_the_model() {
+    let dir = tmp("eval_errors");
+    let _ = std::fs::remove_dir_all(&dir);
+    for d in ["l", "r", "g"] {
+        std::fs::create_dir_all(dir.join(d)).unwrap();
+    }
+    let img = rgb_png(8, 8);
+    for f in [
+        "l/000000_10.png",
+        "r/000000_10.png",
+        "l/000001_10.png",
+        "g/000000_10.png",
+    ] {
+        std::fs::write(dir.join(f), &img).unwrap();
+    }
+    let no_model = s(&dir.join("absent.onnx")).to_string();
+    let list = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        run(["eval", &no_model, "--pairs", s(&p)])
+    };
+    assert_fails_with(
+        &list(
+            "missing.txt",
+            "# KITTI\nl/000000_10.png r/000000_10.png\nl/000001_10.png r/000001_10.png\n",
+        ),
+        &[
+            "missing.txt line 3",
+            "the right image",
+            "r/000001_10.png does not exist",
+        ],
+    );
+    assert_fails_with(
+        &list("short.txt", "l/000000_10.png\n"),
+        &[
+            "short.txt line 1",
+            "expected LEFT RIGHT [GT], found 1 field",
+        ],
+    );
+    assert_fails_with(
+        &list(
+            "gt.txt",
+            "l/000000_10.png r/000000_10.png l/000001_10.png.jpg\n",
+        ),
+        &[
+            "gt.txt line 1",
+            "the ground truth",
+            "000001_10.png.jpg does not exist",
+        ],
+    );
+    std::fs::write(dir.join("g/gt.tiff"), b"x").unwrap();
+    assert_fails_with(
+        &list("gtfmt.txt", "l/000000_10.png r/000000_10.png g/gt.tiff\n"),
+        &["gtfmt.txt line 1", "gt.tiff", ".pfm, .npy or .png"],
+    );
+    assert_fails_with(
+        &list(
+            "twice.txt",
+            "l/000000_10.png r/000000_10.png\nl/000000_10.png r/000000_10.png\n",
+        ),
+        &[
+            "twice.txt line 2",
+            "twice.txt line 1",
+            "would both write the disparity map \"l_000000_10\"",
+        ],
+    );
+    assert_fails_with(
+        &list("empty.txt", "# nothing\n"),
+        &["empty.txt holds no pair"],
+    );
+    assert_fails_with(
+        &run(["eval", &no_model, "--pairs", s(&dir.join("absent.txt"))]),
+        &["cannot read the pair list", "absent.txt"],
+    );
+    // folders: every left .png needs its right image (and ground truth) of the same name
+    let dirs = |gt: bool| {
+        let mut a = vec![
+            "eval".to_string(),
+            no_model.clone(),
+            "--left-dir".into(),
+            s(&dir.join("l")).into(),
+            "--right-dir".into(),
+            s(&dir.join("r")).into(),
+        ];
+        if gt {
+            a.extend(["--gt-dir".into(), s(&dir.join("g")).into()]);
+        }
+        run(a)
+    };
+    assert_fails_with(
+        &dirs(false),
+        &[
+            "l/000001_10.png",
+            "the right image",
+            "r/000001_10.png does not exist",
+        ],
+    );
+    std::fs::write(dir.join("r/000001_10.png"), &img).unwrap();
+    assert_fails_with(
+        &dirs(true),
+        &[
+            "l/000001_10.png",
+            "the ground truth",
+            "g/000001_10.png does not exist",
+        ],
+    );
+    // all there: now the model is what is missing
+    assert_fails_with(&dirs(false), &["absent.onnx"]);
+    let empty = dir.join("none");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run([
+        "eval",
+        &no_model,
+        "--left-dir",
+        s(&empty),
+        "--right-dir",
+        s(&empty),
+    ]);
+    assert_fails_with(&o, &["--left-dir", "no .png image in it"]);
+}

@@ -24,6 +24,9 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Run a model: a stereo pair to a disparity map, or any model on .npy inputs.
     Run(RunArgs),
+    /// Run a stereo model over many pairs (a list file, or the matching files of two folders),
+    /// write every disparity map and score them against ground truths (EPE, >1/2/3 px, D1).
+    Eval(EvalArgs),
     /// Run a model on tract, on onnxruntime with dafc's kernels and on onnxruntime with function
     /// bodies only, and compare them (and an expected output).
     Check(CheckArgs),
@@ -138,6 +141,49 @@ pub struct RunArgs {
     pub threads: Option<usize>,
     /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
     /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
+    #[arg(long)]
+    pub no_rewrite: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
+pub enum DispFormatArg {
+    /// KITTI's 16-bit PNG (disparity · 256, 0 = no value)
+    Png,
+    /// Middlebury's float PFM
+    Pfm,
+    /// float32 [H,W] .npy
+    Npy,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    pub model: PathBuf,
+    /// A text file with one pair per line, `LEFT RIGHT [GT]` (paths relative to the file's
+    /// folder, separated by white space; `#` starts a comment).
+    #[arg(long, conflicts_with_all = ["left_dir", "right_dir", "gt_dir"], required_unless_present = "left_dir")]
+    pub pairs: Option<PathBuf>,
+    /// Every .png in this folder is a left image, paired by file name with --right-dir (and
+    /// --gt-dir), e.g. KITTI's image_2.
+    #[arg(long, requires = "right_dir")]
+    pub left_dir: Option<PathBuf>,
+    /// The right images, with the left images' file names (e.g. KITTI's image_3).
+    #[arg(long, requires = "left_dir")]
+    pub right_dir: Option<PathBuf>,
+    /// The ground truths, with the left images' file names (e.g. KITTI's disp_occ_0).
+    #[arg(long, requires = "left_dir")]
+    pub gt_dir: Option<PathBuf>,
+    /// Write each pair's disparity map into this folder, named after its left image.
+    #[arg(long)]
+    pub output_dir: Option<PathBuf>,
+    /// The file format of those maps.
+    #[arg(long, value_enum, default_value_t = DispFormatArg::Png, requires = "output_dir")]
+    pub format: DispFormatArg,
+    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
+    pub runtime: RuntimeArg,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run the model as the file says: no load-time rewrites.
     #[arg(long)]
     pub no_rewrite: bool,
 }

@@ -92,6 +92,68 @@ pub fn read_ground_truth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     }
 }
 
+/// The file formats of a disparity output, by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DispFormat {
+    Pfm,
+    Npy,
+    Kitti,
+}
+
+impl DispFormat {
+    /// The format of `path`'s extension (`flag`: the argument that named it, for the error).
+    pub fn of(path: &Path, flag: &str) -> Result<Self> {
+        match path.extension().and_then(|e| e.to_str()).map(Self::named) {
+            Some(Ok(f)) => Ok(f),
+            _ => bail!(
+                "{flag} {}: use a .pfm, .npy or .png (KITTI 16-bit) file",
+                path.display()
+            ),
+        }
+    }
+
+    /// The format of an extension (`pfm`, `npy`, `png`).
+    pub fn named(ext: &str) -> Result<Self> {
+        match ext {
+            "pfm" => Ok(DispFormat::Pfm),
+            "npy" => Ok(DispFormat::Npy),
+            "png" => Ok(DispFormat::Kitti),
+            _ => bail!("use a .pfm, .npy or .png (KITTI 16-bit) file, not .{ext}"),
+        }
+    }
+
+    pub fn extension(self) -> &'static str {
+        match self {
+            DispFormat::Pfm => "pfm",
+            DispFormat::Npy => "npy",
+            DispFormat::Kitti => "png",
+        }
+    }
+
+    /// Write an `h×w` disparity map in this format.
+    pub fn write(self, path: &Path, h: usize, w: usize, disp: &[f32]) -> Result<()> {
+        match self {
+            DispFormat::Pfm => dafc_formats::pfm::write_gray(path, h, w, disp)?,
+            DispFormat::Npy => dafc_formats::npy::write_f32(path, &[h, w], disp)?,
+            DispFormat::Kitti => write_kitti_png(path, h, w, disp)?,
+        }
+        Ok(())
+    }
+}
+
+/// [`read_ground_truth`] of the left image `left` (`h×w`): the map must have its size.
+pub fn read_ground_truth_for(gt: &Path, left: &Path, h: usize, w: usize) -> Result<Vec<f32>> {
+    let (gh, gw, map) = read_ground_truth(gt).with_context(|| format!("--gt {}", gt.display()))?;
+    if (gh, gw) != (h, w) {
+        bail!(
+            "--gt {} is {gh}x{gw}, the left image {} is {h}x{w}",
+            gt.display(),
+            left.display()
+        );
+    }
+    Ok(map)
+}
+
 /// The error of a disparity map against the ground truth over the pixels that have a value
 /// there (finite and > 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,6 +166,45 @@ pub struct Errors {
     pub bad: [f64; 3],
     /// KITTI's D1: off by more than 3 px and more than 5% of the true disparity
     pub d1: f64,
+}
+
+impl Errors {
+    /// The errors of several maps together, over all their pixels with a value (as KITTI's
+    /// devkit counts them: every pixel weighs the same, not every image).
+    pub fn pooled(all: &[Errors]) -> Errors {
+        let valid: usize = all.iter().map(|e| e.valid).sum();
+        let n = valid.max(1) as f64;
+        let sum = |f: &dyn Fn(&Errors) -> f64| {
+            all.iter()
+                .filter(|e| e.valid > 0)
+                .map(|e| f(e) * e.valid as f64)
+                .sum::<f64>()
+                / n
+        };
+        Errors {
+            valid,
+            epe: if valid == 0 {
+                f64::NAN
+            } else {
+                sum(&|e| e.epe)
+            },
+            bad: [0, 1, 2].map(|k| sum(&|e| e.bad[k])),
+            d1: sum(&|e| e.d1),
+        }
+    }
+
+    /// `(N pixels with a value): EPE … px, >1 px …%, >2 px …%, >3 px …%, D1 …%`
+    pub fn summary(&self) -> String {
+        format!(
+            "({} pixels with a value): EPE {:.3} px, >1 px {:.2}%, >2 px {:.2}%, >3 px {:.2}%, D1 {:.2}%",
+            self.valid,
+            self.epe,
+            100.0 * self.bad[0],
+            100.0 * self.bad[1],
+            100.0 * self.bad[2],
+            100.0 * self.d1
+        )
+    }
 }
 
 /// [`Errors`] of `disp` against `gt` (same size); a prediction that is not finite counts as

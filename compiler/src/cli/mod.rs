@@ -1,4 +1,4 @@
-//! `dafc` commands: `list`, `export`, `inspect`, `run`, `check`, `bench`, `optimize`.
+//! `dafc` commands: `list`, `export`, `inspect`, `run`, `eval`, `check`, `bench`, `optimize`.
 //!
 //! Every failure is reported as `error: ...` with its causes on stderr and exit code 1 (2 for a
 //! usage error, from clap): never a panic.
@@ -7,6 +7,7 @@ mod args;
 mod bench;
 mod check;
 mod disparity;
+mod eval;
 mod export;
 mod image;
 mod inspect;
@@ -14,6 +15,7 @@ mod list;
 mod optimize;
 mod run;
 mod stereo;
+mod stereo_session;
 mod synthetic;
 
 use clap::Parser;
@@ -26,6 +28,7 @@ pub fn main() -> i32 {
         args::Command::Export(a) => export::run(a),
         args::Command::Inspect(a) => inspect::run(a),
         args::Command::Run(a) => run::run(a),
+        args::Command::Eval(a) => eval::run(a),
         args::Command::Check(a) => check::run(a),
         args::Command::Bench(a) => bench::run(a),
         args::Command::Optimize(a) => optimize::run(a),

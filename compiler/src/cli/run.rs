@@ -1,12 +1,13 @@
 //! `dafc run`: a stereo pair to a disparity map, or any model on `.npy` inputs.
 
 use super::args::{RunArgs, RuntimeArg};
-use super::{disparity, image, stereo};
+use super::disparity::{self, DispFormat};
+use super::image;
+use super::stereo_session::{self, StereoSession};
 use crate::onnx::read;
 use anyhow::{anyhow, bail, Context, Result};
 use dafc_formats::npy::{NpyArray, NpyDtype};
 use dafc_ops::shape::fmt_shape;
-use dafc_ops::Dim;
 use dafc_runtime::{Backend, NamedTensor, Session, SessionOptions, Threads};
 use onnx_protobuf::ModelProto;
 use std::path::Path;
@@ -174,7 +175,7 @@ fn sanitize(name: &str) -> String {
 }
 
 /// The size rule a dafc model records (`dafc.size_multiple`, `dafc.min_size`), if any.
-fn size_rule(m: &ModelProto) -> (usize, usize) {
+pub fn size_rule(m: &ModelProto) -> (usize, usize) {
     let get = |k: &str| read::metadata(m, k).and_then(|v| v.parse::<usize>().ok());
     (
         get("dafc.size_multiple").unwrap_or(1).max(1),
@@ -182,164 +183,49 @@ fn size_rule(m: &ModelProto) -> (usize, usize) {
     )
 }
 
-/// The file formats of `--output` in stereo mode, by extension.
-enum DispFormat {
-    Pfm,
-    Npy,
-    Kitti,
-}
-
-impl DispFormat {
-    fn of(path: &Path) -> Result<Self> {
-        match path.extension().and_then(|e| e.to_str()) {
-            Some("pfm") => Ok(DispFormat::Pfm),
-            Some("npy") => Ok(DispFormat::Npy),
-            Some("png") => Ok(DispFormat::Kitti),
-            _ => bail!(
-                "--output {}: use a .pfm, .npy or .png (KITTI 16-bit) file",
-                path.display()
-            ),
-        }
-    }
-}
-
 fn run_stereo(a: &RunArgs, left: &Path, right: &Path, opts: SessionOptions) -> Result<i32> {
     let t0 = Instant::now();
-    let label = a.model.display().to_string();
     let bytes = read::read_bytes(&a.model)?;
-    let model = read::parse(&bytes, &label)?;
-    let l = image::read_rgb(left)?;
-    let r = image::read_rgb(right)?;
-    if (l.height, l.width) != (r.height, r.width) {
-        bail!(
-            "left image {} is {}x{}, right image {} is {}x{}: a stereo pair must have one size",
-            left.display(),
-            l.height,
-            l.width,
-            right.display(),
-            r.height,
-            r.width
-        );
-    }
+    let (l, r) = stereo_session::read_pair(left, right)?;
     // the output format and the ground truth are checked before the model runs: bad
     // arguments fail fast
     let output = match &a.output {
-        Some(out) => Some((out, DispFormat::of(out)?)),
+        Some(out) => Some((out, DispFormat::of(out, "--output")?)),
         None => None,
     };
     let gt = match &a.gt {
-        Some(g) => {
-            let (gh, gw, gt) =
-                disparity::read_ground_truth(g).with_context(|| format!("--gt {}", g.display()))?;
-            if (gh, gw) != (l.height, l.width) {
-                bail!(
-                    "--gt {} is {gh}x{gw}, the left image {} is {}x{}",
-                    g.display(),
-                    left.display(),
-                    l.height,
-                    l.width
-                );
-            }
-            Some(gt)
-        }
+        Some(g) => Some(disparity::read_ground_truth_for(
+            g, left, l.height, l.width,
+        )?),
         None => None,
     };
-    let mut s = Session::from_bytes(&bytes, &label, opts)?;
-    let shape = s
-        .inputs()
-        .first()
-        .and_then(|i| i.shape.clone())
-        .ok_or_else(|| anyhow!("{}: the model has no input", a.model.display()))?;
-    let (h, w) = match (shape.get(2), shape.get(3)) {
-        (Some(Dim::Known(h)), Some(Dim::Known(w))) => {
-            if l.height > *h || l.width > *w {
-                bail!(
-                    "the images are {}x{} but {} takes {h}x{w}: export it at a larger size or with --dynamic",
-                    l.height,
-                    l.width,
-                    a.model.display()
-                );
-            }
-            (*h, *w)
-        }
-        _ => {
-            let (m, min) = size_rule(&model);
-            stereo::padded_size(l.height, l.width, m, min)
-        }
-    };
-    let names: Vec<String> = s.inputs().iter().map(|i| i.name.clone()).collect();
-    if names.len() != 2 {
-        bail!(
-            "{}: a stereo model has two inputs (left, right), this one has {}",
-            a.model.display(),
-            names.len()
-        );
-    }
-    let inputs = vec![
-        (
-            names[0].clone(),
-            vec![1, 3, h, w],
-            stereo::prepare(&l, h, w),
-        ),
-        (
-            names[1].clone(),
-            vec![1, 3, h, w],
-            stereo::prepare(&r, h, w),
-        ),
-    ];
-    check_size_rule(&model, &a.model.display().to_string(), &inputs)?;
+    let mut s = StereoSession::load(&a.model, &bytes, opts)?;
     let t_prep = t0.elapsed();
-    let t1 = Instant::now();
-    let outs = s.run(inputs)?;
-    let t_run = t1.elapsed();
-    let (_, oshape, disp) = outs
-        .into_iter()
-        .next()
-        .ok_or_else(|| anyhow!("the model returned nothing"))?;
-    let (oh, ow) = match oshape.as_slice() {
-        [1, oh, ow] | [1, 1, oh, ow] => (*oh, *ow),
-        other => bail!("the model's output has shape {other:?}, expected [1,H,W]"),
-    };
-    if (oh, ow) != (h, w) {
-        bail!("the model's output is {oh}x{ow}, its input {h}x{w}");
-    }
-    let disp = stereo::crop(&disp, h, w, l.height, l.width);
+    let d = s.infer(&l, &r)?;
+    let (h, w) = d.input;
     if let Some((out, format)) = output {
-        match format {
-            DispFormat::Pfm => dafc_formats::pfm::write_gray(out, l.height, l.width, &disp)?,
-            DispFormat::Npy => dafc_formats::npy::write_f32(out, &[l.height, l.width], &disp)?,
-            DispFormat::Kitti => disparity::write_kitti_png(out, l.height, l.width, &disp)?,
-        }
+        format.write(out, d.height, d.width, &d.values)?;
         println!("wrote {}", out.display());
     }
     if let Some(c) = &a.color {
-        image::write_color(c, l.height, l.width, &disp)?;
+        image::write_color(c, d.height, d.width, &d.values)?;
         println!("wrote {}", c.display());
     }
-    let finite: Vec<f32> = disp.iter().copied().filter(|v| v.is_finite()).collect();
+    let finite: Vec<f32> = d.values.iter().copied().filter(|v| v.is_finite()).collect();
     let mean = finite.iter().map(|&v| v as f64).sum::<f64>() / finite.len().max(1) as f64;
     let max = finite.iter().copied().fold(f32::MIN, f32::max);
     println!(
         "disparity {}x{} (model input {h}x{w}): mean {mean:.2} px, max {max:.2} px",
-        l.height, l.width
+        d.height, d.width
     );
     if let (Some(g), Some(gt)) = (&a.gt, &gt) {
-        let e = disparity::errors(&disp, gt);
-        println!(
-            "vs ground truth {} ({} pixels with a value): EPE {:.3} px, >1 px {:.2}%, >2 px {:.2}%, >3 px {:.2}%, D1 {:.2}%",
-            g.display(),
-            e.valid,
-            e.epe,
-            100.0 * e.bad[0],
-            100.0 * e.bad[1],
-            100.0 * e.bad[2],
-            100.0 * e.d1
-        );
+        let e = disparity::errors(&d.values, gt);
+        println!("vs ground truth {} {}", g.display(), e.summary());
     }
     println!(
         "timings: load+prepare {:.3} s, inference {:.3} s ({:?})",
         t_prep.as_secs_f64(),
-        t_run.as_secs_f64(),
+        d.seconds,
         s.backend()
     );
     Ok(0)
