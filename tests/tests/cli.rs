@@ -500,6 +500,8 @@ fn eval_scores_every_pair(model: &Path, reference: &Path) {
         dir.join("out").to_str().unwrap(),
         "--format",
         "pfm",
+        "--csv",
+        dir.join("pairs.csv").to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
@@ -562,6 +564,21 @@ fn eval_scores_every_pair(model: &Path, reference: &Path) {
         pooled.contains("1 of 2 pairs") && pooled.contains(&figures),
         "{pooled}"
     );
+
+    // the CSV: a header and one row per pair, the figures at full precision
+    let csv = std::fs::read_to_string(dir.join("pairs.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    assert_eq!(rows[0][0], "name");
+    let (ra, rb) = (&rows[1], &rows[2]);
+    assert_eq!((ra[0], ra[4], ra[5]), ("scene_a_im0", "96", "160"), "{csv}");
+    assert!(ra[3].ends_with("scene/a/gt.npy"), "{csv}");
+    assert_eq!(ra[9].parse::<usize>().unwrap(), valid.len());
+    let close = |field: &str, want: f64| {
+        (field.parse::<f64>().unwrap() - want).abs() <= 1e-9 * want.max(1.0)
+    };
+    assert!(close(ra[10], epe) && close(ra[13], bad3), "{csv}");
+    assert_eq!((rb[0], rb[3], rb[10]), ("scene_b_im0", "", ""), "{csv}");
 }
 
 /// `dafc run` in generic mode on a shared single-op model, and `dafc check` across the runtimes.

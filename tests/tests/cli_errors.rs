@@ -787,6 +787,19 @@ fn eval_refuses_missing_files_and_bad_lists_before_loading_the_model() {
             "g/000001_10.png does not exist",
         ],
     );
+    // an unwritable --csv, before the model loads
+    let csv_dir = dir.join("g");
+    let o = run([
+        "eval",
+        &no_model,
+        "--left-dir",
+        s(&dir.join("l")),
+        "--right-dir",
+        s(&dir.join("r")),
+        "--csv",
+        s(&csv_dir),
+    ]);
+    assert_fails_with(&o, &["--csv", "cannot create it"]);
     // all there: now the model is what is missing
     assert_fails_with(&dirs(false), &["absent.onnx"]);
     let empty = dir.join("none");

@@ -178,6 +178,10 @@ pub struct EvalArgs {
     /// The file format of those maps.
     #[arg(long, value_enum, default_value_t = DispFormatArg::Png, requires = "output_dir")]
     pub format: DispFormatArg,
+    /// Also write one CSV row per pair (name, files, sizes, seconds, pixels with a value, EPE,
+    /// >1/2/3 px, D1; empty figures without a ground truth), as each pair finishes.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
     pub runtime: RuntimeArg,
     /// Threads (default: all cores).

@@ -7,7 +7,7 @@
 use super::args::{DispFormatArg, EvalArgs};
 use super::disparity::{self, DispFormat, Errors};
 use super::run::session_options;
-use super::stereo_session::{self, StereoSession};
+use super::stereo_session::{self, Disparity, StereoSession};
 use crate::onnx::read;
 use anyhow::{bail, Context, Result};
 use std::collections::HashMap;
@@ -44,6 +44,10 @@ pub fn run(a: EvalArgs) -> Result<i32> {
     if let Some(dir) = &a.output_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    let mut csv = match &a.csv {
+        Some(path) => Some(Csv::create(path)?),
+        None => None,
+    };
     let bytes = read::read_bytes(&a.model)?;
     let opts = session_options(a.runtime, a.threads, a.no_rewrite);
     let mut s = StereoSession::load(&a.model, &bytes, opts)?;
@@ -65,9 +69,12 @@ pub fn run(a: EvalArgs) -> Result<i32> {
             let out = dir.join(format!("{}.{}", p.name, format.extension()));
             format.write(&out, d.height, d.width, &d.values)?;
         }
-        let score = match &gt {
-            Some(gt) => {
-                let e = disparity::errors(&d.values, gt);
+        let e = gt.as_ref().map(|gt| disparity::errors(&d.values, gt));
+        if let Some(c) = &mut csv {
+            c.row(p, &d, e.as_ref())?;
+        }
+        let score = match e {
+            Some(e) => {
                 scored.push(e);
                 e.summary()
             }
@@ -108,6 +115,68 @@ pub fn run(a: EvalArgs) -> Result<i32> {
         );
     }
     Ok(0)
+}
+
+/// The `--csv` table, one row per pair, flushed as each pair finishes (a long run that stops
+/// keeps its rows).
+struct Csv {
+    path: PathBuf,
+    file: std::io::BufWriter<std::fs::File>,
+}
+
+impl Csv {
+    const HEADER: &'static str = "name,left,right,gt,height,width,input_height,input_width,seconds,valid,epe,bad1,bad2,bad3,d1";
+
+    fn create(path: &Path) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("--csv {}: cannot create it", path.display()))?;
+        let mut c = Csv {
+            path: path.to_path_buf(),
+            file: std::io::BufWriter::new(file),
+        };
+        c.line(Self::HEADER)?;
+        Ok(c)
+    }
+
+    fn row(&mut self, p: &Pair, d: &Disparity, e: Option<&Errors>) -> Result<()> {
+        let path = |f: &Path| quote(&f.display().to_string());
+        let figures = match e {
+            Some(e) => format!(
+                "{},{},{},{},{},{}",
+                e.valid, e.epe, e.bad[0], e.bad[1], e.bad[2], e.d1
+            ),
+            None => ",,,,,".to_string(),
+        };
+        let line = format!(
+            "{},{},{},{},{},{},{},{},{},{figures}",
+            quote(&p.name),
+            path(&p.left),
+            path(&p.right),
+            p.gt.as_deref().map(path).unwrap_or_default(),
+            d.height,
+            d.width,
+            d.input.0,
+            d.input.1,
+            d.seconds
+        );
+        self.line(&line)
+    }
+
+    fn line(&mut self, line: &str) -> Result<()> {
+        use std::io::Write;
+        writeln!(self.file, "{line}")
+            .and_then(|_| self.file.flush())
+            .with_context(|| format!("--csv {}: cannot write it", self.path.display()))
+    }
+}
+
+/// A CSV field: quoted (quotes doubled) when it holds a comma, a quote or a line break.
+fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
 }
 
 /// The pairs of a list file: `LEFT RIGHT [GT]` per line, relative to the list's folder; blank
@@ -281,6 +350,13 @@ mod tests {
         assert!(e.to_string().contains("found 4 field(s)"), "{e}");
         let e = parse_list("# nothing\n\n", Path::new("l.txt")).unwrap_err();
         assert!(e.to_string().contains("holds no pair"), "{e}");
+    }
+
+    #[test]
+    fn csv_fields_are_quoted_when_they_must_be() {
+        assert_eq!(quote("a/b.png"), "a/b.png");
+        assert_eq!(quote("a,b.png"), "\"a,b.png\"");
+        assert_eq!(quote("say \"x\""), "\"say \"\"x\"\"\"");
     }
 
     #[test]
