@@ -124,6 +124,64 @@ def library_serves_many_sessions(lib, ops_dir):
     return "3 more sessions share the library"
 
 
+# Run in a fresh interpreter: one SGA session, then the number of the process's threads. ORT
+# itself stays single-threaded (intra/inter-op 1), so what grows is dafc's kernel pool.
+THREAD_PROBE = r"""
+import os, sys, numpy as np, onnx, onnxruntime as ort
+lib, case_dir, entry = sys.argv[1], sys.argv[2], sys.argv[3]
+so = ort.SessionOptions()
+so.intra_op_num_threads = 1
+so.inter_op_num_threads = 1
+so.add_session_config_entry("session.intra_op.allow_spinning", "0")
+if entry != "-":
+    so.add_session_config_entry("dafc.threads", entry)
+try:
+    so.register_custom_ops_library(lib)
+except Exception as e:
+    print("ERROR", str(e).replace(chr(10), " "))
+    sys.exit(0)
+m = onnx.load(os.path.join(case_dir, "model.onnx"))
+feeds = {i.name: np.load(os.path.join(case_dir, f"input_{i.name}.npy")) for i in m.graph.input}
+before = len(os.listdir("/proc/self/task"))
+(y,) = ort.InferenceSession(os.path.join(case_dir, "model.onnx"), so, providers=["CPUExecutionProvider"]).run(None, feeds)
+ok = np.array_equal(y, np.load(os.path.join(case_dir, "output.npy")))
+print("THREADS", len(os.listdir("/proc/self/task")) - before, "EXACT", ok)
+"""
+
+
+def probe_threads(lib, case_dir, entry, env=None):
+    import subprocess
+    e = dict(os.environ)
+    e.pop("DAFC_THREADS", None)
+    e.update(env or {})
+    out = subprocess.run([sys.executable, "-c", THREAD_PROBE, lib, case_dir, entry], env=e,
+                         capture_output=True, text=True, timeout=120)
+    if out.returncode != 0:
+        raise AssertionError(f"probe failed: {out.stderr[-2000:]}")
+    return out.stdout.strip().splitlines()[-1]
+
+
+def kernel_threads_follow_the_session(lib, ops_dir):
+    """`dafc.threads` (else DAFC_THREADS) sets the kernels' thread count: with 1 no thread is
+    started, with 3 a pool of exactly 3; the output is the fixture's either way; a bad value is
+    refused at registration, naming the entry."""
+    case_dir = os.path.join(ops_dir, "sga_n2c3d7_9x11_relu")
+    got = {k: probe_threads(lib, case_dir, k) for k in ["1", "3"]}
+    got["env 3"] = probe_threads(lib, case_dir, "-", {"DAFC_THREADS": "3"})
+    got["entry 1 over env 3"] = probe_threads(lib, case_dir, "1", {"DAFC_THREADS": "3"})
+    want = {"1": 0, "3": 3, "env 3": 3, "entry 1 over env 3": 0}
+    for k, n in want.items():
+        if got[k] != f"THREADS {n} EXACT True":
+            raise AssertionError(f"dafc.threads {k}: {got[k]!r}, expected {n} new threads, exact output")
+    bad = probe_threads(lib, case_dir, "many")
+    if not (bad.startswith("ERROR") and "dafc.threads" in bad and '"many"' in bad):
+        raise AssertionError(f"a bad dafc.threads was not refused: {bad!r}")
+    bad_env = probe_threads(lib, case_dir, "-", {"DAFC_THREADS": "two"})
+    if not (bad_env.startswith("ERROR") and "DAFC_THREADS" in bad_env):
+        raise AssertionError(f"a bad DAFC_THREADS was not refused: {bad_env!r}")
+    return f"{got} | {bad[:120]}"
+
+
 def optimized_model(lib, dafc, reference, variant="gcnet", op="WinogradConv3d",
                     bounds=(0.05, 0.02, 0.001)):
     """`dafc optimize` output (`op` in ai.dafstereo.runtime) under Python onnxruntime with the
@@ -185,6 +243,7 @@ def main():
         ("error static shape at load", lambda: static_shape_error(args.lib, ops_dir)),
         ("error bad attribute", lambda: bad_attribute(args.lib, ops_dir)),
         ("library many sessions", lambda: library_serves_many_sessions(args.lib, ops_dir)),
+        ("library kernel threads", lambda: kernel_threads_follow_the_session(args.lib, ops_dir)),
         ("dafc optimize model", lambda: optimized_model(args.lib, args.dafc, args.reference)),
         # GANet-deep's concatenations read in place by the convolution after them
         ("dafc optimize ganet", lambda: optimized_model(args.lib, args.dafc, args.reference, "ganet",
