@@ -51,7 +51,7 @@ pub fn run(a: EvalArgs) -> Result<i32> {
     let bytes = read::read_bytes(&a.model)?;
     let opts = session_options(a.runtime, a.threads, a.no_rewrite);
     let mut s = StereoSession::load(&a.model, &bytes, opts)?;
-    let (mut scored, mut seconds) = (Vec::new(), 0.0);
+    let (mut scored, mut times) = (Vec::new(), Vec::new());
     let t0 = Instant::now();
     for (i, p) in pairs.iter().enumerate() {
         let (l, r) =
@@ -64,7 +64,7 @@ pub fn run(a: EvalArgs) -> Result<i32> {
             None => None,
         };
         let d = s.infer(&l, &r).with_context(|| p.origin.clone())?;
-        seconds += d.seconds;
+        times.push(d.seconds);
         if let Some(dir) = &a.output_dir {
             let out = dir.join(format!("{}.{}", p.name, format.extension()));
             format.write(&out, d.height, d.width, &d.values)?;
@@ -98,12 +98,21 @@ pub fn run(a: EvalArgs) -> Result<i32> {
             dir.display()
         );
     }
+    // the first run of a session (and of a new size) includes its warm-up: the rate per pair
+    // is given without it
+    let per_pair = match times.as_slice() {
+        [only] => format!("{only:.3} s for the pair (with the session's warm-up)"),
+        [first, rest @ ..] => format!(
+            "the first {first:.3} s (with the session's warm-up), then {:.3} s per pair",
+            rest.iter().sum::<f64>() / rest.len() as f64
+        ),
+        [] => String::new(),
+    };
     println!(
-        "{} pairs in {:.3} s: inference {:.3} s, {:.3} s per pair ({:?})",
+        "{} pairs in {:.3} s: inference {:.3} s, {per_pair} ({:?})",
         pairs.len(),
         t0.elapsed().as_secs_f64(),
-        seconds,
-        seconds / pairs.len() as f64,
+        times.iter().sum::<f64>(),
         s.backend()
     );
     if !scored.is_empty() {
