@@ -51,6 +51,20 @@ pub enum RuntimeArg {
     Ort,
 }
 
+/// Where and how a model runs (`run`, `eval`, `bench`).
+#[derive(Debug, Args)]
+pub struct SessionArgs {
+    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
+    pub runtime: RuntimeArg,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
+    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
+    #[arg(long)]
+    pub no_rewrite: bool,
+}
+
 #[derive(Debug, Args)]
 pub struct ExportArgs {
     /// Variant name, e.g. `psmnet-sga` (see `dafc list`).
@@ -134,15 +148,8 @@ pub struct RunArgs {
     /// Generic mode: write DIR/<output>.npy for every graph output.
     #[arg(long)]
     pub output_dir: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
-    pub runtime: RuntimeArg,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
-    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
-    #[arg(long)]
-    pub no_rewrite: bool,
+    #[command(flatten)]
+    pub session: SessionArgs,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, PartialEq, Eq)]
@@ -182,14 +189,8 @@ pub struct EvalArgs {
     /// >1/2/3 px, D1; empty figures without a ground truth), as each pair finishes.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
-    pub runtime: RuntimeArg,
-    /// Threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Run the model as the file says: no load-time rewrites.
-    #[arg(long)]
-    pub no_rewrite: bool,
+    #[command(flatten)]
+    pub session: SessionArgs,
 }
 
 #[derive(Debug, Args)]
@@ -215,14 +216,8 @@ pub struct CheckArgs {
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     pub model: PathBuf,
-    #[arg(long, value_enum, default_value_t = RuntimeArg::Tract)]
-    pub runtime: RuntimeArg,
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Run the model as the file says: no load-time rewrites (3×3×3 convolutions on dafc's
-    /// Winograd kernel, transposed convolutions on its polyphase kernel), e.g. to compare.
-    #[arg(long)]
-    pub no_rewrite: bool,
+    #[command(flatten)]
+    pub session: SessionArgs,
     /// Timed iterations (after one warm-up run).
     #[arg(long, default_value_t = 5)]
     pub iters: usize,

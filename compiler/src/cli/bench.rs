@@ -45,7 +45,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     if a.iters == 0 {
         bail!("--iters must be at least 1");
     }
-    let mut opts = session_options(a.runtime, a.threads, a.no_rewrite);
+    let mut opts = session_options(&a.session);
     opts.profile = a.profile;
     let t0 = Instant::now();
     let mut s = Session::load(&a.model, opts)?;

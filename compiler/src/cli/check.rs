@@ -2,7 +2,7 @@
 //! with the function bodies alone; pairwise and against `--expect`.
 
 use super::args::{CheckArgs, RuntimeArg};
-use super::run::{check_size_rule, read_inputs, session_options};
+use super::run::{backend_options, check_size_rule, read_inputs};
 use super::synthetic::fixed_shape_inputs;
 use anyhow::{bail, Context, Result};
 use dafc_runtime::{NamedTensor, Session};
@@ -32,7 +32,7 @@ pub fn run(a: CheckArgs) -> Result<i32> {
     let tract = Session::from_bytes(
         &bytes,
         &label,
-        session_options(RuntimeArg::Tract, a.threads, a.no_rewrite),
+        backend_options(RuntimeArg::Tract, a.threads, a.no_rewrite),
     )?;
     let inputs = if a.inputs.is_empty() {
         fixed_shape_inputs(&tract, "give --input NAME=FILE.npy")?
@@ -51,7 +51,7 @@ pub fn run(a: CheckArgs) -> Result<i32> {
         result: Session::from_bytes(
             &bytes,
             &label,
-            session_options(RuntimeArg::Ort, a.threads, a.no_rewrite),
+            backend_options(RuntimeArg::Ort, a.threads, a.no_rewrite),
         )
         .and_then(|s| first(s, inputs.clone())),
     });

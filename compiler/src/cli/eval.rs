@@ -49,7 +49,7 @@ pub fn run(a: EvalArgs) -> Result<i32> {
         None => None,
     };
     let bytes = read::read_bytes(&a.model)?;
-    let opts = session_options(a.runtime, a.threads, a.no_rewrite);
+    let opts = session_options(&a.session);
     let mut s = StereoSession::load(&a.model, &bytes, opts)?;
     let (mut scored, mut times) = (Vec::new(), Vec::new());
     let t0 = Instant::now();

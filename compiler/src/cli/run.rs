@@ -1,6 +1,6 @@
 //! `dafc run`: a stereo pair to a disparity map, or any model on `.npy` inputs.
 
-use super::args::{RunArgs, RuntimeArg};
+use super::args::{RunArgs, RuntimeArg, SessionArgs};
 use super::disparity::{self, DispFormat};
 use super::image;
 use super::stereo_session::{self, StereoSession};
@@ -13,7 +13,12 @@ use onnx_protobuf::ModelProto;
 use std::path::Path;
 use std::time::Instant;
 
-pub fn session_options(
+pub fn session_options(a: &SessionArgs) -> SessionOptions {
+    backend_options(a.runtime, a.threads, a.no_rewrite)
+}
+
+/// [`SessionOptions`] for `runtime` (`check` runs both).
+pub fn backend_options(
     runtime: RuntimeArg,
     threads: Option<usize>,
     no_rewrite: bool,
@@ -122,7 +127,7 @@ pub fn check_size_rule(model: &ModelProto, label: &str, inputs: &[NamedTensor]) 
 }
 
 pub fn run(a: RunArgs) -> Result<i32> {
-    let opts = session_options(a.runtime, a.threads, a.no_rewrite);
+    let opts = session_options(&a.session);
     match (&a.left, &a.right) {
         (Some(l), Some(r)) => run_stereo(&a, l, r, opts),
         _ if !a.inputs.is_empty() => run_generic(&a, opts),
