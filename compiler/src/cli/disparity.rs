@@ -86,7 +86,7 @@ pub fn read_ground_truth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
             }
         }
         _ => bail!(
-            "--gt {}: use a .pfm, .npy or KITTI 16-bit .png file",
+            "ground truth {}: use a .pfm, .npy or KITTI 16-bit .png file",
             path.display()
         ),
     }
@@ -143,10 +143,11 @@ impl DispFormat {
 
 /// [`read_ground_truth`] of the left image `left` (`h×w`): the map must have its size.
 pub fn read_ground_truth_for(gt: &Path, left: &Path, h: usize, w: usize) -> Result<Vec<f32>> {
-    let (gh, gw, map) = read_ground_truth(gt).with_context(|| format!("--gt {}", gt.display()))?;
+    let (gh, gw, map) =
+        read_ground_truth(gt).with_context(|| format!("ground truth {}", gt.display()))?;
     if (gh, gw) != (h, w) {
         bail!(
-            "--gt {} is {gh}x{gw}, the left image {} is {h}x{w}",
+            "ground truth {} is {gh}x{gw}, the left image {} is {h}x{w}",
             gt.display(),
             left.display()
         );

@@ -229,8 +229,11 @@ fn from_dirs(left: &Path, right: &Path, gt: Option<&Path>) -> Result<Vec<Pair>> 
     let mut names = Vec::new();
     for e in entries {
         let e = e.with_context(|| format!("--left-dir {}", left.display()))?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        if name.to_ascii_lowercase().ends_with(".png") && e.path().is_file() {
+        let name = e.file_name();
+        let png = Path::new(&name)
+            .extension()
+            .is_some_and(|x| x.eq_ignore_ascii_case("png"));
+        if png && e.path().is_file() {
             names.push(name);
         }
     }
@@ -245,7 +248,7 @@ fn from_dirs(left: &Path, right: &Path, gt: Option<&Path>) -> Result<Vec<Pair>> 
             right: right.join(&n),
             gt: gt.map(|g| g.join(&n)),
             origin: left.join(&n).display().to_string(),
-            name: n,
+            name: n.to_string_lossy().into_owned(),
         })
         .collect();
     name_outputs(&mut pairs);
