@@ -179,6 +179,19 @@ def kernel_threads_follow_the_session(lib, ops_dir):
     bad_env = probe_threads(lib, case_dir, "-", {"DAFC_THREADS": "two"})
     if not (bad_env.startswith("ERROR") and "DAFC_THREADS" in bad_env):
         raise AssertionError(f"a bad DAFC_THREADS was not refused: {bad_env!r}")
+    # sessions of different counts side by side in one process (one pair of domains per count)
+    _, feeds = load_inputs(case_dir)
+    ref = np.load(os.path.join(case_dir, "output.npy"))
+    sessions = []
+    for t in ["1", "3", "2", "1"]:
+        so = ort.SessionOptions()
+        so.add_session_config_entry("dafc.threads", t)
+        so.register_custom_ops_library(lib)
+        sessions.append(ort.InferenceSession(os.path.join(case_dir, "model.onnx"), so,
+                                             providers=["CPUExecutionProvider"]))
+    for s in sessions + sessions[::-1]:
+        (y,) = s.run(None, feeds)
+        compare("mixed thread counts", y, ref, 0.0)
     return f"{got} | {bad[:120]}"
 
 
