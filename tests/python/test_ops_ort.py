@@ -195,6 +195,44 @@ def kernel_threads_follow_the_session(lib, ops_dir):
     return f"{got} | {bad[:120]}"
 
 
+def python_pipeline(lib, dafc, reference):
+    """scripts/dafc_stereo.py (its command line: Pillow reads the PNGs) on the Motorcycle pair
+    with a dynamic GCNet export gives `dafc run --runtime ort --no-rewrite`'s disparity (the
+    same onnxruntime ops on bit-identical inputs: any preprocessing difference shows), and its
+    standardisation and padding agree with an independent float64 formula."""
+    import subprocess
+    import tempfile
+    stereo = os.path.join(reference, "stereo")
+    left, right = (os.path.join(stereo, f"motorcycle_{s}.png") for s in ("left", "right"))
+    with tempfile.TemporaryDirectory() as tmp:
+        model = os.path.join(tmp, "gcnet.onnx")
+        ours, theirs = os.path.join(tmp, "py.npy"), os.path.join(tmp, "dafc.npy")
+        env = dict(os.environ)
+        for cmd in ([dafc, "export", "gcnet", "--dynamic", "-o", model],
+                    [sys.executable, os.path.join(ROOT, "scripts", "dafc_stereo.py"), model, left, right,
+                     "-o", ours, "--lib", lib],
+                    [dafc, "run", model, "--left", left, "--right", right, "--runtime", "ort",
+                     "--no-rewrite", "-o", theirs]):
+            r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+            if r.returncode != 0:
+                raise AssertionError(f"{' '.join(cmd[:3])} failed: {r.stderr[-2000:]}")
+        got, want = np.load(ours), np.load(theirs)
+        if got.shape != (500, 741) or want.shape != got.shape:
+            raise AssertionError(f"shapes {got.shape} and {want.shape}, expected (500, 741)")
+        err = compare("dafc_stereo.py vs dafc run", got, want, 1e-5)
+    # the preprocessing alone, against an independent float64 formula
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    import dafc_stereo
+    img = dafc_stereo.read_rgb(left)
+    x = dafc_stereo.prepare(img, 512, 768)
+    f = img.astype(np.float64)
+    z = (f - f.mean(axis=(0, 1))) / f.std(axis=(0, 1))
+    if np.any(x[0, :, :12, :] != 0) or np.any(x[0, :, :, :27] != 0):
+        raise AssertionError("the padding is not zero at the top and left")
+    compare("standardisation", x[0, :, 12:, 27:].transpose(1, 2, 0), z, 1e-6)
+    return f"500x741 via Pillow; max |dafc_stereo.py - dafc run| {err:.1e} px"
+
+
 def optimized_model(lib, dafc, reference, variant="gcnet", op="WinogradConv3d",
                     bounds=(0.05, 0.02, 0.001)):
     """`dafc optimize` output (`op` in ai.dafstereo.runtime) under Python onnxruntime with the
@@ -257,6 +295,7 @@ def main():
         ("error bad attribute", lambda: bad_attribute(args.lib, ops_dir)),
         ("library many sessions", lambda: library_serves_many_sessions(args.lib, ops_dir)),
         ("library kernel threads", lambda: kernel_threads_follow_the_session(args.lib, ops_dir)),
+        ("python pipeline", lambda: python_pipeline(args.lib, args.dafc, args.reference)),
         ("dafc optimize model", lambda: optimized_model(args.lib, args.dafc, args.reference)),
         # GANet-deep's concatenations read in place by the convolution after them
         ("dafc optimize ganet", lambda: optimized_model(args.lib, args.dafc, args.reference, "ganet",
