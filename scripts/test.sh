@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*" >&2; }
 
-step "setup (venv with onnxruntime, onnx, numpy)"
+step "setup (venv with onnxruntime, onnx, numpy, Pillow)"
 scripts/setup.sh
 
 # The ort crate loads onnxruntime at run time from here (load-dynamic).
