@@ -72,19 +72,12 @@ pub fn read_kitti_png(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
 /// A ground-truth disparity map by its extension: `.pfm`, `.npy` (float32 [H,W] or [1,H,W])
 /// or a KITTI `.png`. Pixels without a value are NaN or ∞.
 pub fn read_ground_truth(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("pfm") => Ok(dafc_formats::pfm::read_gray(path)?),
-        Some("png") => read_kitti_png(path),
-        Some("npy") => {
-            let (shape, data) = dafc_formats::npy::read_f32(path)?;
-            match shape.as_slice() {
-                [h, w] | [1, h, w] => Ok((*h, *w, data)),
-                other => bail!(
-                    "{}: a disparity map is [H,W] or [1,H,W], this array is {other:?}",
-                    path.display()
-                ),
-            }
-        }
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(DispFormat::named)
+    {
+        Some(Ok(f)) => f.read(path),
         _ => bail!(
             "ground truth {}: use a .pfm, .npy or KITTI 16-bit .png file",
             path.display()
@@ -127,6 +120,24 @@ impl DispFormat {
             DispFormat::Pfm => "pfm",
             DispFormat::Npy => "npy",
             DispFormat::Kitti => "png",
+        }
+    }
+
+    /// Read a disparity map in this format as (h, w, values); NaN or ∞ = no value.
+    pub fn read(self, path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+        match self {
+            DispFormat::Pfm => Ok(dafc_formats::pfm::read_gray(path)?),
+            DispFormat::Kitti => read_kitti_png(path),
+            DispFormat::Npy => {
+                let (shape, data) = dafc_formats::npy::read_f32(path)?;
+                match shape.as_slice() {
+                    [h, w] | [1, h, w] => Ok((*h, *w, data)),
+                    other => bail!(
+                        "{}: a disparity map is [H,W] or [1,H,W], this array is {other:?}",
+                        path.display()
+                    ),
+                }
+            }
         }
     }
 
