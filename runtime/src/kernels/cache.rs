@@ -7,10 +7,17 @@ use std::sync::OnceLock;
 /// common L3 of one core complex.
 const FALLBACK: usize = 8 << 20;
 
-/// The largest data or unified cache of CPU 0, in bytes (read once).
+/// The most that is believed of the figure read. Guests on current server parts are shown
+/// their host's whole L3 (480 MB on one such VM), which the host's other cores and tenants share:
+/// it says nothing about what a few threads can keep. Measured there (2 threads, GANet-deep's
+/// SGA at KITTI size, 13.8 MB slices): SGA's plan for slices that fit took 53–58 ms, the one
+/// for slices that do not 47–55 ms, and 8 MB-L3 machines had shown the same (−14.5%).
+const BELIEVED_MAX: usize = 32 << 20;
+
+/// The largest data or unified cache of CPU 0, in bytes (read once), at most [`BELIEVED_MAX`].
 pub(crate) fn last_level_bytes() -> usize {
     static SIZE: OnceLock<usize> = OnceLock::new();
-    *SIZE.get_or_init(|| detect().unwrap_or(FALLBACK))
+    *SIZE.get_or_init(|| detect().unwrap_or(FALLBACK).min(BELIEVED_MAX))
 }
 
 /// From Linux's `/sys/devices/system/cpu/cpu0/cache/index*/` (sysconf's L3 figure is the

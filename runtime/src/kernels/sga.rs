@@ -123,7 +123,9 @@ pub fn run_planned(
             // Measured on Zen 1 (8 MB L3, 2 threads): recomputing costs a third vertical scan,
             // 9–15% on slices whose working sets fit ([1,32,48,64,128]: 1.5 MB slices), and
             // saves 5% on GANet-deep's 4.4 MB slices and 12% on 13.8 MB ones (KITTI size),
-            // where the stored scan and the slice's second read spill to DRAM.
+            // where the stored scan and the slice's second read spill to DRAM. On an
+            // AVX-512 Xeon VM (its L3 shown as 480 MB, believed as 32 MB: `cache`) stored
+            // was 3% faster on GANet-deep's slices and recomputed ~8% on KITTI-size ones.
             let working = pool::count(threads).min(shape[0] * shape[1]).max(1);
             working * 2 * vol * 4 <= cache::last_level_bytes()
         }
