@@ -3,9 +3,10 @@
 //! (a channel, or a (channel, disparity) slice of a 5-D volume), the same weights for all planes.
 //!
 //! **Threads.** Work items are groups of [`GROUP`] planes.
-//! **Memory.** Each plane is first copied into a zero-padded scratch plane (so every tap is an
-//! unconditional load and the borders need no special case); the weights of one image row
-//! (k² rows of W floats) stay in L1 while the group's planes stream through them.
+//! **Memory.** Each plane is copied into a zero-padded scratch plane (so every tap is an
+//! unconditional load and the borders need no special case), each row just before the first
+//! output row that reads it, with the input a few rows further on prefetched; the weights of
+//! one image row (k² rows of W floats) stay in L1 while the group's planes stream through them.
 //! **SIMD.** 8 pixels per vector; one weight load feeds the FMAs of all planes of the group.
 //! If the padding would be larger than the image (huge dilations) a direct scalar path with
 //! bounds checks runs instead.
@@ -17,6 +18,11 @@ use super::Threads;
 
 /// Planes per work item: 4 planes share each weight load (1.25 loads per FMA).
 const GROUP: usize = 4;
+
+/// How many rows ahead of the copy the input is prefetched. Measured at [1,64,48,64,128], k 5,
+/// dilation 2, on a 2-core Xeon VM: 4 rows −12% (1 thread) / −10% (2 threads), 12 rows −9% / −8%
+/// (the copy spread over the rows alone: −4% / within noise).
+const PREFETCH_ROWS: usize = 4;
 
 pub(crate) struct LocalFilter<'a> {
     pub k: usize,
@@ -54,27 +60,54 @@ impl LocalFilter<'_> {
             |padded, i, o| {
                 let planes = o.len() / hw;
                 let xin = &x[i * GROUP * hw..i * GROUP * hw + planes * hw];
-                // Copy into the interior; the border stays zero for the scratch's lifetime.
-                for p in 0..planes {
-                    for y in 0..self.h {
-                        let dst = p * hs * ws + (y + pad) * ws + pad;
-                        padded[dst..dst + self.w].copy_from_slice(
-                            &xin[p * hw + y * self.w..p * hw + y * self.w + self.w],
-                        );
-                    }
-                }
-                self.padded_planes(padded, planes, pad, o, avx);
+                self.padded_planes(xin, padded, planes, pad, o, avx);
             },
         );
     }
 
-    /// `planes` padded planes of stride `(h + 2·pad) · (w + 2·pad)` → `o` [planes, H, W].
-    fn padded_planes(&self, padded: &[f32], planes: usize, pad: usize, o: &mut [f32], avx: bool) {
+    /// `xin` [planes, H, W] → `o` [planes, H, W], through `padded`: planes of stride
+    /// `(h + 2·pad) · (w + 2·pad)` whose border is zero. Each input row is copied into the
+    /// interior just before the first output row that reads it: the copy streams `xin` from
+    /// memory, and spread over the rows' arithmetic it overlaps it (copied up front, all planes
+    /// of a group at once, it took a quarter of the time, single-threaded at [1,64,48,64,128]).
+    fn padded_planes(
+        &self,
+        xin: &[f32],
+        padded: &mut [f32],
+        planes: usize,
+        pad: usize,
+        o: &mut [f32],
+        avx: bool,
+    ) {
         let (h, w, k, dil) = (self.h, self.w, self.k, self.dil);
         let (hw, ws) = (h * w, w + 2 * pad);
         let ps = (h + 2 * pad) * ws;
         let taps = k * k;
+        // input row yy of every plane into the interior (the border stays zero for the
+        // scratch's lifetime)
+        let copy_row = |padded: &mut [f32], yy: usize| {
+            for p in 0..planes {
+                let dst = p * ps + (yy + pad) * ws + pad;
+                padded[dst..dst + w].copy_from_slice(&xin[p * hw + yy * w..p * hw + yy * w + w]);
+            }
+        };
+        for yy in 0..pad.min(h) {
+            copy_row(padded, yy);
+        }
         for y in 0..h {
+            // output row y reads input rows up to y + pad
+            if y + pad < h {
+                copy_row(padded, y + pad);
+            }
+            // and the row PREFETCH_ROWS further on is asked for now: its planes are H·W apart,
+            // four short streams that the hardware prefetchers pick up late
+            if y + pad + PREFETCH_ROWS < h {
+                let yy = y + pad + PREFETCH_ROWS;
+                for p in 0..planes {
+                    simd::prefetch(&xin[p * hw + yy * w..p * hw + yy * w + w]);
+                }
+            }
+            let padded = &*padded;
             let mut x0 = 0;
             #[cfg(target_arch = "x86_64")]
             if avx {

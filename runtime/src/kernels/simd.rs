@@ -25,3 +25,18 @@ pub(crate) fn avx2_fma() -> bool {
         false
     }
 }
+
+/// Ask the cache to fetch `data` (each 64-byte line of it): a hint, nothing on other targets.
+#[inline]
+pub(crate) fn prefetch(data: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    for i in (0..data.len()).step_by(16).chain(data.len().checked_sub(1)) {
+        // SAFETY: `_mm_prefetch` only hints, and the address is inside `data`.
+        unsafe {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            _mm_prefetch::<_MM_HINT_T0>(data.as_ptr().add(i) as *const i8);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
+}
