@@ -493,12 +493,19 @@ mod avx2 {
     /// How many planes ahead [`prefetch_row`] fetches.
     const PREFETCH_PLANES: usize = 4;
 
+    /// How many planes ahead [`prefetch_row`] also fetches into L2 only (`x` from DRAM is
+    /// further away than 4 planes of packing). Measured on a 2-core Xeon VM, GANet-deep's
+    /// [1,32,65,96,176]: 41.1–42.9 ms against 46.0–47.7 with the L1 prefetch alone, 42.1–44.4
+    /// with it moved 16 planes ahead; one thread 83.0–84.3 against 88.3–89.9 ms.
+    const FAR_PLANES: usize = 16;
+
     /// Prefetch the row [`PREFETCH_PLANES`] planes after plane `dd` of the image row at `row`
-    /// (plane 0; planes `hw` apart), continuing into the next row of the sweep (`next`
-    /// floats away) past the last plane. The D rows of one image row are H·W apart, which is
-    /// too far for the hardware prefetchers and, with H·W a power of two, maps them onto the
-    /// same cache sets: a whole image row fetched ahead would evict itself, a few planes
-    /// ahead stay. Prefetches never fault, so the addresses are computed with wrapping ops.
+    /// (plane 0; planes `hw` apart) into L1, and the one [`FAR_PLANES`] after it into L2,
+    /// continuing into the next row of the sweep (`next` floats away) past the last plane. The
+    /// D rows of one image row are H·W apart, which is too far for the hardware prefetchers
+    /// and, with H·W a power of two, maps them onto the same cache sets: a whole image row
+    /// fetched ahead would evict itself, a few planes ahead stay (L2 has more ways). Prefetches
+    /// never fault, so the addresses are computed with wrapping ops.
     #[inline(always)]
     unsafe fn prefetch_row(
         row: *const f32,
@@ -508,16 +515,22 @@ mod avx2 {
         w: usize,
         next: Option<isize>,
     ) {
-        let ahead = dd + PREFETCH_PLANES;
-        let p = if ahead < d {
-            row.wrapping_add(ahead * hw)
-        } else if let Some(off) = next {
-            row.wrapping_offset(off).wrapping_add((ahead - d) * hw)
-        } else {
-            return;
+        let at = |ahead: usize| {
+            if ahead < d {
+                Some(row.wrapping_add(ahead * hw))
+            } else {
+                next.map(|off| row.wrapping_offset(off).wrapping_add((ahead - d) * hw))
+            }
         };
-        for l in (0..w).step_by(16) {
-            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(l) as *const i8);
+        if let Some(p) = at(dd + PREFETCH_PLANES) {
+            for l in (0..w).step_by(16) {
+                _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(l) as *const i8);
+            }
+        }
+        if let Some(p) = at(dd + FAR_PLANES) {
+            for l in (0..w).step_by(16) {
+                _mm_prefetch::<_MM_HINT_T1>(p.wrapping_add(l) as *const i8);
+            }
         }
     }
 
