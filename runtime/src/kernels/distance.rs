@@ -15,6 +15,36 @@ pub(crate) fn tap_sq_distance(
     ox: isize,
     s: &mut [f32],
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::avx2_fma() {
+        // SAFETY: AVX2 is present.
+        unsafe { sq_distance_avx2(g, f, h, w, oy, ox, s) };
+        return;
+    }
+    sq_distance(g, f, h, w, oy, ox, s);
+}
+
+/// [`sq_distance`] compiled for AVX2, whose loops the compiler then vectorises 8 wide (the same
+/// operations in the same order: AVX2 is enabled without FMA, and Rust never contracts).
+///
+/// # Safety
+/// AVX2 present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sq_distance_avx2(
+    g: &[f32],
+    f: usize,
+    h: usize,
+    w: usize,
+    oy: isize,
+    ox: isize,
+    s: &mut [f32],
+) {
+    sq_distance(g, f, h, w, oy, ox, s);
+}
+
+#[inline(always)]
+fn sq_distance(g: &[f32], f: usize, h: usize, w: usize, oy: isize, ox: isize, s: &mut [f32]) {
     let hw = h * w;
     // Columns whose tap x + ox is inside: [xa, xb).
     let xa = (-ox).clamp(0, w as isize) as usize;
