@@ -49,17 +49,22 @@ fn sga_plans_bit_exactly() {
                     v[at] = [f32::NAN, f32::INFINITY][rng.range(0, 1)];
                     case.label += " poisoned";
                 }
-                for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
-                    case.check_with(|v, out, threads| {
-                        let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
-                        let x = v[0].expect("SGA has all inputs");
-                        sga::run_planned(x.shape, x.data, g, out, threads, plan);
-                        Ok(())
-                    });
-                }
+                check_both_plans(&case);
                 seed += 1;
             }
         }
+    }
+}
+
+/// An SGA case under both of the AVX2 path's plans for the down scan.
+fn check_both_plans(case: &cases::Case) {
+    for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
+        case.check_with(|v, out, threads| {
+            let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
+            let x = v[0].expect("SGA has all inputs");
+            sga::run_planned(x.shape, x.data, g, out, threads, plan);
+            Ok(())
+        });
     }
 }
 
@@ -95,14 +100,7 @@ fn sga_signed_zeros_bit_exactly() {
                 }
             }
             case.label += " signed zeros";
-            for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
-                case.check_with(|v, out, threads| {
-                    let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
-                    let x = v[0].expect("SGA has all inputs");
-                    sga::run_planned(x.shape, x.data, g, out, threads, plan);
-                    Ok(())
-                });
-            }
+            check_both_plans(&case);
             seed += 1;
         }
     }
