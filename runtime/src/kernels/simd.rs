@@ -11,6 +11,23 @@ pub fn force_scalar(on: bool) {
     FORCE_SCALAR.store(on, Ordering::Relaxed);
 }
 
+/// True where the kernels that have a 512-bit variant may use it: the AVX2+FMA paths run, the
+/// CPU has AVX-512F, and the environment does not say `DAFC_AVX512=0` (read once).
+#[inline]
+pub(crate) fn avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static ALLOWED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        avx2_fma()
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && *ALLOWED.get_or_init(|| std::env::var("DAFC_AVX512").map_or(true, |v| v != "0"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// True when the AVX2+FMA paths may run: the CPU has both features and scalar is not forced.
 #[inline]
 pub(crate) fn avx2_fma() -> bool {

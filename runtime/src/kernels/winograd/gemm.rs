@@ -14,6 +14,11 @@
 //! per input channel NV loads of V and MR broadcasts of U feed MR·NV FMAs. For one point the
 //! operands are small (V[p]: cin·ts floats, 8 KB at cin = 64, ts = 32; U[p]: cin·cout) and
 //! stay in L1 while every panel and tile group is computed.
+//!
+//! Where AVX-512 is available ([`simd::avx512`](super::super::simd::avx512)) the full groups of
+//! 16 tiles run a 512-bit micro-kernel of the same shape (MR × up to 4 vectors of 16 tiles, in
+//! 32 registers): the same FMAs in the same order per tile, so the results are the same bits
+//! as the 256-bit kernel's.
 
 /// Output channels per micro-tile (the packing's panel height; the last panel of a cout that is
 /// not a multiple runs a shorter kernel over the same layout).
@@ -53,6 +58,7 @@ pub(super) fn block(
     avx: bool,
 ) {
     assert!(ts % 8 == 0 && cin > 0);
+    let wide = avx && super::super::simd::avx512();
     let (usz, vsz, msz) = (panels * cin * MR, cin * ts, panels * MR * ts);
     assert!(up.len() >= points * usz && v.len() >= points * vsz && m.len() >= points * msz);
     for p in 0..points {
@@ -63,10 +69,31 @@ pub(super) fn block(
             // A panel of ≤ 2 rows (the last one of a cout of 6k + 1 or 6k + 2, e.g. 32) takes
             // 32 tiles per micro-tile: with 16, its 2–4 accumulator chains leave the FMA pipes
             // waiting on the FMA latency (5 cycles on Zen 1) instead of ≥ 6 chains.
-            let step = if avx && rows <= 2 { 2 * NR } else { NR };
+            let step = match (wide, avx && rows <= 2) {
+                // 512-bit: 2 vectors of 16 tiles per row (12 chains at 6 rows), 4 at ≤ 2 rows
+                (true, true) => 4 * 16,
+                (true, false) => 2 * 16,
+                (false, true) => 2 * NR,
+                (false, false) => NR,
+            };
             for t0 in (0..ts).step_by(step) {
                 let nr = step.min(ts - t0);
                 let m = &mut m[t * MR * ts + t0..];
+                #[cfg(target_arch = "x86_64")]
+                if wide && nr >= 16 {
+                    // SAFETY: AVX-512F, AVX2 and FMA present; the same bounds as below, the
+                    // 512-bit kernel covering tiles t0 .. t0 + 16·(nr / 16) and the 256-bit one
+                    // the 8 after them when nr % 16 = 8.
+                    unsafe {
+                        let v = &v[t0..];
+                        tile_avx512_rows(rows, nr / 16, u, v, ts, cin, m);
+                        if nr % 16 == 8 {
+                            let (v, m) = (&v[nr - 8..], &mut m[nr - 8..]);
+                            tile_avx2_rows(rows, u, v, ts, cin, m);
+                        }
+                    }
+                    continue;
+                }
                 #[cfg(target_arch = "x86_64")]
                 if avx {
                     // SAFETY: AVX2+FMA present. Reads u[..cin·MR] and v[t0 + c·ts + (0..nr)] for
@@ -98,6 +125,92 @@ pub(super) fn block(
                 }
                 tile_scalar(u, &v[t0..], ts, cin, m, rows, nr);
             }
+        }
+    }
+}
+
+/// The 256-bit kernel for `rows` rows and 8 tiles.
+///
+/// # Safety
+/// As [`tile_avx2`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn tile_avx2_rows(rows: usize, u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32]) {
+    match rows {
+        6 => tile_avx2::<6, 1>(u, v, ts, cin, m),
+        5 => tile_avx2::<5, 1>(u, v, ts, cin, m),
+        4 => tile_avx2::<4, 1>(u, v, ts, cin, m),
+        3 => tile_avx2::<3, 1>(u, v, ts, cin, m),
+        2 => tile_avx2::<2, 1>(u, v, ts, cin, m),
+        _ => tile_avx2::<1, 1>(u, v, ts, cin, m),
+    }
+}
+
+/// The 512-bit kernel for `rows` rows and `nz` (1–4) vectors of 16 tiles.
+///
+/// # Safety
+/// As [`tile_avx512`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn tile_avx512_rows(
+    rows: usize,
+    nz: usize,
+    u: &[f32],
+    v: &[f32],
+    ts: usize,
+    cin: usize,
+    m: &mut [f32],
+) {
+    macro_rules! by_rows {
+        ($nz:literal) => {
+            match rows {
+                6 => tile_avx512::<6, $nz>(u, v, ts, cin, m),
+                5 => tile_avx512::<5, $nz>(u, v, ts, cin, m),
+                4 => tile_avx512::<4, $nz>(u, v, ts, cin, m),
+                3 => tile_avx512::<3, $nz>(u, v, ts, cin, m),
+                2 => tile_avx512::<2, $nz>(u, v, ts, cin, m),
+                _ => tile_avx512::<1, $nz>(u, v, ts, cin, m),
+            }
+        };
+    }
+    match nz {
+        1 => by_rows!(1),
+        2 => by_rows!(2),
+        3 => by_rows!(3),
+        _ => by_rows!(4),
+    }
+}
+
+/// [`tile_avx2`] with 512-bit vectors: `NZ` vectors of 16 tiles.
+///
+/// # Safety
+/// AVX-512F present; reads u[..cin·MR] and v[c·ts + (0..16·NZ)] for c < cin, writes
+/// m[i·ts + (0..16·NZ)] for i < ROWS.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn tile_avx512<const ROWS: usize, const NZ: usize>(
+    u: &[f32],
+    v: &[f32],
+    ts: usize,
+    cin: usize,
+    m: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let (up, vp, mp) = (u.as_ptr(), v.as_ptr(), m.as_mut_ptr());
+    let mut acc = [[_mm512_setzero_ps(); NZ]; ROWS];
+    for c in 0..cin {
+        let mut x = [_mm512_setzero_ps(); NZ];
+        for (k, xk) in x.iter_mut().enumerate() {
+            *xk = _mm512_loadu_ps(vp.add(c * ts + 16 * k));
+        }
+        for (i, ai) in acc.iter_mut().enumerate() {
+            let w = _mm512_set1_ps(*up.add(c * MR + i));
+            for (a, &xk) in ai.iter_mut().zip(&x) {
+                *a = _mm512_fmadd_ps(w, xk, *a);
+            }
+        }
+    }
+    for (i, ai) in acc.iter().enumerate() {
+        for (k, a) in ai.iter().enumerate() {
+            _mm512_storeu_ps(mp.add(i * ts + 16 * k), *a);
         }
     }
 }
@@ -146,6 +259,50 @@ unsafe fn tile_avx2<const ROWS: usize, const NVEC: usize>(
     for (i, ai) in acc.iter().enumerate() {
         for (k, a) in ai.iter().enumerate() {
             _mm256_storeu_ps(mp.add(i * ts + 8 * k), *a);
+        }
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    /// The 512-bit kernel gives the 256-bit kernel's bits, for every row count and width.
+    #[test]
+    fn wide_kernel_matches_the_avx2_kernel_bit_for_bit() {
+        if !(super::super::super::simd::avx2_fma()
+            && std::arch::is_x86_feature_detected!("avx512f"))
+        {
+            return;
+        }
+        let (cin, ts) = (37, 64);
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        };
+        let u: Vec<f32> = (0..cin * MR).map(|_| rnd()).collect();
+        let v: Vec<f32> = (0..cin * ts).map(|_| rnd()).collect();
+        for rows in 1..=MR {
+            for nz in 1..=4 {
+                let mut wide = vec![f32::NAN; MR * ts];
+                let mut narrow = vec![f32::NAN; MR * ts];
+                // SAFETY: AVX-512F, AVX2 and FMA checked above; 16·nz ≤ ts tiles, rows ≤ MR.
+                unsafe {
+                    tile_avx512_rows(rows, nz, &u, &v, ts, cin, &mut wide);
+                    for k in 0..2 * nz {
+                        tile_avx2_rows(rows, &u, &v[8 * k..], ts, cin, &mut narrow[8 * k..]);
+                    }
+                }
+                let bits = |m: &[f32]| -> Vec<u32> {
+                    (0..rows)
+                        .flat_map(|i| m[i * ts..i * ts + 16 * nz].iter().map(|x| x.to_bits()))
+                        .collect()
+                };
+                assert_eq!(bits(&wide), bits(&narrow), "rows {rows}, {nz} vectors");
+            }
         }
     }
 }
