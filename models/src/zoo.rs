@@ -262,14 +262,14 @@ impl Settings {
             Backbone::GANet => 3,
             _ => 4,
         };
-        if self.max_disp == 0 || self.max_disp % dmul != 0 {
+        if self.max_disp == 0 || !self.max_disp.is_multiple_of(dmul) {
             return err(format!(
                 "max disparity {} is not allowed: {} needs a positive multiple of {dmul}",
                 self.max_disp,
                 v.name()
             ));
         }
-        if self.kernel_size % 2 == 0 || self.kernel_size == 0 {
+        if self.kernel_size.is_multiple_of(2) || self.kernel_size == 0 {
             return err(format!(
                 "kernel size {} is not allowed: must be odd",
                 self.kernel_size

@@ -113,7 +113,7 @@ impl TensorData {
 /// `context` names the tensor in the error otherwise.
 pub fn decode_le(dtype: Dtype, bytes: &[u8], context: &str) -> Result<TensorData, FormatError> {
     let size = dtype.size();
-    if bytes.len() % size != 0 {
+    if !bytes.len().is_multiple_of(size) {
         return Err(FormatError::invalid(
             context,
             format!(

@@ -18,7 +18,7 @@ fn err(bytes: &[u8]) -> String {
 /// A file with this JSON header (padded) and `data_len` zero bytes of data.
 fn with_header(json: &str, data_len: usize) -> Vec<u8> {
     let mut h = json.to_string();
-    while h.len() % 8 != 0 {
+    while !h.len().is_multiple_of(8) {
         h.push(' ');
     }
     let mut out = (h.len() as u64).to_le_bytes().to_vec();

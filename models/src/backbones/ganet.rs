@@ -105,7 +105,7 @@ pub fn build(
 ) -> BuildResult<ValueId> {
     // D3 = maxdisp/3+1 planes go down twice (k3 s2 p1) and back with (3,4,4) deconvs (D → 2D−1):
     // only D3 ≡ 1 (mod 4) comes back to itself, i.e. maxdisp a multiple of 12 (192, 180, 72)
-    if s.max_disp % 12 != 0 {
+    if !s.max_disp.is_multiple_of(12) {
         return Err(BuildError::new(
             "ganet",
             format!(

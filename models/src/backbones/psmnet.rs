@@ -200,7 +200,7 @@ pub fn build(
 ) -> BuildResult<ValueId> {
     // D/4 planes go through two stride-2 3-D convs and back through output_padding-1 deconvs
     // (the hourglasses, and CostAggregation_11 for SGA): D/4 must divide by 4
-    if s.max_disp % 16 != 0 {
+    if !s.max_disp.is_multiple_of(16) {
         return Err(BuildError::new(
             "psmnet",
             format!(

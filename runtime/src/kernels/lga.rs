@@ -53,7 +53,7 @@ pub fn run(
     let avx = simd::avx2_fma();
     for it in 0..iterations {
         // The pass writing `out` is the last one; before it, passes alternate with `tmp`.
-        let to_out = (iterations - 1 - it) % 2 == 0;
+        let to_out = (iterations - 1 - it).is_multiple_of(2);
         match (it == 0, to_out) {
             (true, true) => pass(shape, x, f, radius, out, threads, avx),
             (true, false) => pass(shape, x, f, radius, &mut tmp, threads, avx),
@@ -480,7 +480,7 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
     // previous one; recomputing an element gives the same bits), so no pixel of [lo, hi) is
     // left to the scalar path when hi − lo ≥ 8.
     let n8 = (hi - lo) / 8;
-    let last = (hi - lo) % 8 != 0 && n8 > 0;
+    let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
     // Where each of the 3·S tap rows (od, dy) reads for each disparity of the group, relative
     // to the chunk start xi, and with which step per dx: 1 inside the volume, 0 (the centre
     // value for every dx) outside. It does not depend on xi, so it is built once per call.
@@ -586,7 +586,7 @@ unsafe fn pair_chunks_avx2<const S: usize>(
     let (xp, fp0, fp1) = (x.as_ptr(), f[0].buf.as_ptr(), f[1].buf.as_ptr());
     // chunk starts as in chunks_avx2: the last chunk ends exactly at hi
     let n8 = (hi - lo) / 8;
-    let last = (hi - lo) % 8 != 0 && n8 > 0;
+    let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
     for c in 0..n8 + last as usize {
         let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
         let mut acc = [[_mm256_setzero_ps(); DGROUP]; 2];

@@ -1010,7 +1010,7 @@ mod avx2 {
         let op = out.as_mut_ptr();
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
-        let stream = w % 16 == 0 && op as usize % 64 == 0;
+        let stream = w % 16 == 0 && (op as usize).is_multiple_of(64);
         // column x of the ring: its two blocks in band layout, as the left buffer
         let slot = |x: usize| band_at(x % 16, 0, d);
         let ctx = Combine {
@@ -1083,7 +1083,7 @@ mod avx2 {
         // ascending addresses, which the hardware prefetchers follow better than the
         // descending rows of an up sweep (3% faster). When not `stored`, only the last row of
         // every band but the last is kept (`ckpt`), and the last band is left to sweep 2.
-        let is_ckpt = |y: usize| (y + 1) % 8 == 0 && y + 1 < h;
+        let is_ckpt = |y: usize| (y + 1).is_multiple_of(8) && y + 1 < h;
         let rows1 = if stored { h } else { (h - 1) / 8 * 8 };
         for y in 0..rows1 {
             let next = (y + 1 < h).then_some(w as isize);

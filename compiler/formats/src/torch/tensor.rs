@@ -53,7 +53,7 @@ pub fn materialize(
     let bad = |what: String| FormatError::invalid(context, format!("tensor '{name}': {what}"));
     let dtype = t.storage.dtype;
     let es = dtype.size();
-    if storage.len() % es != 0 {
+    if !storage.len().is_multiple_of(es) {
         return Err(bad(format!(
             "storage '{}' has {} bytes, not a whole number of {dtype} elements",
             t.storage.key,

@@ -45,7 +45,7 @@ impl Geo {
         let kk = k * k;
         let panels = cout.div_ceil(MR);
         let r = (k - 1) / 2;
-        assert!(stride % NR == 0 && x0 % NR == 0 && np > 0 && np <= stride);
+        assert!(stride.is_multiple_of(NR) && x0.is_multiple_of(NR) && np > 0 && np <= stride);
         assert!(x0 + np <= self.w && y < self.h && acc.len() >= panels * MR * stride);
         assert!(xp.len() == self.padded_len() && kern.len() == self.h * kk * wk);
         assert!(wp.len() == k * panels * k * cin * MR);

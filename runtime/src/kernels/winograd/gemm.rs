@@ -57,7 +57,7 @@ pub(super) fn block(
     ts: usize,
     avx: bool,
 ) {
-    assert!(ts % 8 == 0 && cin > 0);
+    assert!(ts.is_multiple_of(8) && cin > 0);
     let wide = avx && super::super::simd::avx512();
     let (usz, vsz, msz) = (panels * cin * MR, cin * ts, panels * MR * ts);
     assert!(up.len() >= points * usz && v.len() >= points * vsz && m.len() >= points * msz);

@@ -183,7 +183,7 @@ unsafe fn input_zy_avx2(
 /// [`lane`] for the order).
 #[inline]
 pub(super) fn input_x(s: &[f32], v: [&mut [f32]; 4], lp: usize, avx: bool) {
-    assert!(s.len() >= 2 * lp + 2 && v.iter().all(|r| r.len() >= lp) && lp % 8 == 0);
+    assert!(s.len() >= 2 * lp + 2 && v.iter().all(|r| r.len() >= lp) && lp.is_multiple_of(8));
     #[cfg(target_arch = "x86_64")]
     if avx {
         // SAFETY: AVX2 present; the lengths were asserted above.
