@@ -36,7 +36,9 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
             for ci in 0..c {
                 let src = (ni * c + ci) * hw + y * w;
                 rp[ci * stride + pad..ci * stride + pad + w].copy_from_slice(&r[src..src + w]);
-                for (xb, l8) in l[src..src + w / 8 * 8].chunks_exact(8).enumerate() {
+                // (only the AVX2 kernel reads the blocks; the scalar path reads `l` itself)
+                let blocked = if avx { w / 8 * 8 } else { 0 };
+                for (xb, l8) in l[src..src + blocked].chunks_exact(8).enumerate() {
                     lp[(xb * c + ci) * 8..][..8].copy_from_slice(l8);
                 }
             }
