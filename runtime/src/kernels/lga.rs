@@ -27,6 +27,12 @@ use super::Threads;
 
 /// Pixels per segment of a row (see the module docs).
 const SEGMENT: usize = 128;
+/// Floats from one tap to the next in the packed filter segment: 9 cache lines, not 8. With
+/// 512 bytes (8 lines: a power of two) the 3(2r+1)² tap rows of a pixel fall into 8 of the
+/// L1's 64 sets, 150 rows for a pair of rows, and evict each other between the disparity
+/// groups; at 576 bytes they spread over all 64 sets (cachegrind, 32 KiB 8-way L1: the pair
+/// kernel's L1 read misses 712 K → 447 K at [1,25,24,528]).
+const TAP_STRIDE: usize = SEGMENT + 16;
 /// Output rows per work item (see [`pass`]).
 const BAND: usize = 4;
 /// Disparities computed together: independent accumulation chains that hide the add latency
@@ -86,7 +92,7 @@ fn pass(
     pool::for_each_index(
         threads,
         n * bands,
-        || vec![0.0f32; BAND * taps * SEGMENT],
+        || vec![0.0f32; BAND * taps * TAP_STRIDE],
         |fseg, item| {
             let (ni, y0) = (item / bands, item % bands * BAND);
             let y1 = (y0 + BAND).min(h);
@@ -98,10 +104,10 @@ fn pass(
                 // The segment's filter taps, packed per row: the planes of F are H·W apart,
                 // which maps all 3(2r+1)² rows onto a few cache sets; packed they do not collide.
                 for y in y0..y1 {
-                    let fb = (y - y0) * taps * SEGMENT;
+                    let fb = (y - y0) * taps * TAP_STRIDE;
                     for j in 0..taps {
                         let src = j * hw + y * w;
-                        fseg[fb + j * SEGMENT..fb + j * SEGMENT + x1 - x0]
+                        fseg[fb + j * TAP_STRIDE..fb + j * TAP_STRIDE + x1 - x0]
                             .copy_from_slice(&fs[src + x0..src + x1]);
                     }
                 }
@@ -110,9 +116,9 @@ fn pass(
                     let mut y = y0;
                     while y < y1 {
                         let fr = |y: usize| {
-                            let fb = (y - y0) * taps * SEGMENT;
+                            let fb = (y - y0) * taps * TAP_STRIDE;
                             FRow {
-                                buf: &fseg[fb..fb + taps * SEGMENT],
+                                buf: &fseg[fb..fb + taps * TAP_STRIDE],
                                 x0,
                             }
                         };
@@ -149,7 +155,8 @@ fn pass(
     );
 }
 
-/// The filter taps of one row segment: tap j of pixel xi is `buf[j·SEGMENT + xi − x0]`.
+/// The filter taps of one row segment: tap j of pixel xi is `buf[j·TAP_STRIDE + xi − x0]`
+/// ([`TAP_STRIDE`] ≥ the segment's width).
 struct FRow<'a> {
     buf: &'a [f32],
     x0: usize,
@@ -320,7 +327,7 @@ unsafe fn edge_chunk_avx2<const G: usize>(
     use std::arch::x86_64::*;
     let (hw, w, r) = (g.h * g.w, g.w, g.r);
     let s = 2 * r + 1;
-    assert!(x.len() == g.d * hw && f.buf.len() == 3 * s * s * SEGMENT && s <= 5);
+    assert!(x.len() == g.d * hw && f.buf.len() == 3 * s * s * TAP_STRIDE && s <= 5);
     assert!(cx + 8 <= w && cx >= f.x0 && cx + 8 - f.x0 <= SEGMENT && d0 + G <= g.d && y < g.h);
     assert!(outs.len() == G && keep.start >= cx && keep.end <= cx + 8);
     assert!(outs.iter().all(|o| keep.end - f.x0 <= o.len()));
@@ -345,7 +352,7 @@ unsafe fn edge_chunk_avx2<const G: usize>(
         for dy in 0..s {
             let yy = (y + dy).wrapping_sub(r);
             for dx in 0..s {
-                let fv = _mm256_loadu_ps(fb.add(j * SEGMENT));
+                let fv = _mm256_loadu_ps(fb.add(j * TAP_STRIDE));
                 let ok = inside_row[dx];
                 for i in 0..G {
                     let dz = (d0 + i + od).wrapping_sub(1);
@@ -406,7 +413,7 @@ fn element(g: &Geometry, x: &[f32], f: &FRow, dd: usize, y: usize, xi: usize) ->
                 } else {
                     centre
                 };
-                acc += v * f.buf[j * SEGMENT + xi - f.x0];
+                acc += v * f.buf[j * TAP_STRIDE + xi - f.x0];
                 j += 1;
             }
         }
@@ -467,7 +474,7 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
     assert!(
         2 * r + 1 == S
             && x.len() == g.d * hw
-            && f.buf.len() == 3 * s * s * SEGMENT
+            && f.buf.len() == 3 * s * s * TAP_STRIDE
             && f.x0 == x0
             && hi - x0 <= SEGMENT
             && lo >= r
@@ -509,11 +516,11 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
         let mut acc = [_mm256_setzero_ps(); G];
         for t in 0..3 * S {
             let base: [*const f32; G] = std::array::from_fn(|i| xp.add(off[t][i] + xi));
-            let fb = fp.add(t * S * SEGMENT + xi - x0);
+            let fb = fp.add(t * S * TAP_STRIDE + xi - x0);
             if all_inside[t] {
                 // the common case: every tap row of the group is inside the volume
                 for dx in 0..S {
-                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                    let fv = _mm256_loadu_ps(fb.add(dx * TAP_STRIDE));
                     for i in 0..G {
                         acc[i] = _mm256_add_ps(
                             acc[i],
@@ -523,7 +530,7 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
                 }
             } else {
                 for dx in 0..S {
-                    let fv = _mm256_loadu_ps(fb.add(dx * SEGMENT));
+                    let fv = _mm256_loadu_ps(fb.add(dx * TAP_STRIDE));
                     for i in 0..G {
                         let v = _mm256_loadu_ps(base[i].add(dx * step[t][i]));
                         acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
@@ -571,7 +578,7 @@ unsafe fn pair_chunks_avx2<const S: usize>(
         2 * r + 1 == S
             && x.len() == g.d * hw
             && f.iter()
-                .all(|f| f.buf.len() == 3 * S * S * SEGMENT && f.x0 == x0)
+                .all(|f| f.buf.len() == 3 * S * S * TAP_STRIDE && f.x0 == x0)
             && hi - x0 <= SEGMENT
             && lo >= r
             && lo >= x0
@@ -593,14 +600,14 @@ unsafe fn pair_chunks_avx2<const S: usize>(
         for od in 0..3 {
             // input row k (k = 0..=S) is y − r + k: dy = k for row y (k < S), k − 1 for y + 1
             let xrow = xp.add((d0 + od - 1) * hw + (y - r) * w + xi - r);
-            let f0 = fp0.add(od * S * S * SEGMENT + xi - x0);
-            let f1 = fp1.add(od * S * S * SEGMENT + xi - x0);
+            let f0 = fp0.add(od * S * S * TAP_STRIDE + xi - x0);
+            let f1 = fp1.add(od * S * S * TAP_STRIDE + xi - x0);
             input_row::<S, true, false>(&mut acc, xrow, hw, f0, f0);
             for k in 1..S {
-                let (fa, fb) = (f0.add(k * S * SEGMENT), f1.add((k - 1) * S * SEGMENT));
+                let (fa, fb) = (f0.add(k * S * TAP_STRIDE), f1.add((k - 1) * S * TAP_STRIDE));
                 input_row::<S, true, true>(&mut acc, xrow.add(k * w), hw, fa, fb);
             }
-            let fb = f1.add((S - 1) * S * SEGMENT);
+            let fb = f1.add((S - 1) * S * TAP_STRIDE);
             input_row::<S, false, true>(&mut acc, xrow.add(S * w), hw, fb, fb);
         }
         for i in 0..DGROUP {
@@ -631,12 +638,12 @@ unsafe fn input_row<const S: usize, const R0: bool, const R1: bool>(
     for dx in 0..S {
         let zero = _mm256_setzero_ps();
         let fv0 = if R0 {
-            _mm256_loadu_ps(f0.add(dx * SEGMENT))
+            _mm256_loadu_ps(f0.add(dx * TAP_STRIDE))
         } else {
             zero
         };
         let fv1 = if R1 {
-            _mm256_loadu_ps(f1.add(dx * SEGMENT))
+            _mm256_loadu_ps(f1.add(dx * TAP_STRIDE))
         } else {
             zero
         };
