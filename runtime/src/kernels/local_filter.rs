@@ -7,6 +7,9 @@
 //! unconditional load and the borders need no special case), each row just before the first
 //! output row that reads it, with the input a few rows further on prefetched; the weights of
 //! one image row (k² rows of W floats) stay in L1 while the group's planes stream through them.
+//! They are regrouped by image row first ([H][k²][W], once per call): in `wts` the k² rows
+//! of one image row are H·W apart, a multiple of 4 KiB at the networks' sizes, so they share
+//! a few sets of every cache level, and an 8-way L2 (512 KiB on Zen) evicts them on each row.
 //! **SIMD.** 8 pixels per vector; one weight load feeds the FMAs of all planes of the group.
 //! If the padding would be larger than the image (huge dilations) a direct scalar path with
 //! bounds checks runs instead.
@@ -52,6 +55,7 @@ impl LocalFilter<'_> {
             return;
         }
         let (hs, ws) = (self.h + 2 * pad, self.w + 2 * pad);
+        let by_row = self.weights_by_row();
         pool::for_each_chunk(
             threads,
             out,
@@ -60,19 +64,34 @@ impl LocalFilter<'_> {
             |padded, i, o| {
                 let planes = o.len() / hw;
                 let xin = &x[i * GROUP * hw..i * GROUP * hw + planes * hw];
-                self.padded_planes(xin, padded, planes, pad, o, avx);
+                self.padded_planes(xin, &by_row, padded, planes, pad, o, avx);
             },
         );
     }
 
-    /// `xin` [planes, H, W] → `o` [planes, H, W], through `padded`: planes of stride
+    /// `wts` [k², H, W] regrouped as [H, k², W]: tap j of pixel (y, x) at `(y·k² + j)·W + x`.
+    fn weights_by_row(&self) -> Vec<f32> {
+        let (taps, h, w) = (self.k * self.k, self.h, self.w);
+        let mut by_row = vec![0.0f32; taps * h * w];
+        for (y, rows) in by_row.chunks_exact_mut(taps * w).enumerate() {
+            for (j, row) in rows.chunks_exact_mut(w).enumerate() {
+                row.copy_from_slice(&self.wts[(j * h + y) * w..(j * h + y + 1) * w]);
+            }
+        }
+        by_row
+    }
+
+    /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `by_row` ([H, k², W], see
+    /// [`Self::weights_by_row`]), through `padded`: planes of stride
     /// `(h + 2·pad) · (w + 2·pad)` whose border is zero. Each input row is copied into the
     /// interior just before the first output row that reads it: the copy streams `xin` from
     /// memory, and spread over the rows' arithmetic it overlaps it (copied up front, all planes
     /// of a group at once, it took a quarter of the time, single-threaded at [1,64,48,64,128]).
+    #[allow(clippy::too_many_arguments)]
     fn padded_planes(
         &self,
         xin: &[f32],
+        by_row: &[f32],
         padded: &mut [f32],
         planes: usize,
         pad: usize,
@@ -114,11 +133,12 @@ impl LocalFilter<'_> {
                 // SAFETY: AVX2+FMA present; bounds of every access are asserted in the callee.
                 // A full group runs with all planes in registers, a partial one plane by plane.
                 if planes == GROUP {
-                    x0 = unsafe { self.row_avx2::<GROUP>(padded, pad, y, o) };
+                    x0 = unsafe { self.row_avx2::<GROUP>(padded, by_row, pad, y, o) };
                 } else {
                     for p in 0..planes {
                         x0 = unsafe {
-                            self.row_avx2::<1>(&padded[p * ps..], pad, y, &mut o[p * hw..])
+                            let (pp, op) = (&padded[p * ps..], &mut o[p * hw..]);
+                            self.row_avx2::<1>(pp, by_row, pad, y, op)
                         };
                     }
                 }
@@ -130,8 +150,8 @@ impl LocalFilter<'_> {
                     let mut acc = 0.0f32;
                     for j in 0..taps {
                         let (ky, kx) = (j / k, j % k);
-                        acc +=
-                            padded[base + ky * dil * ws + kx * dil] * self.wts[j * hw + y * w + x];
+                        acc += padded[base + ky * dil * ws + kx * dil]
+                            * by_row[(y * taps + j) * w + x];
                     }
                     o[p * hw + y * w + x] = acc + self.bias.map_or(0.0, |b| b[y * w + x]);
                 }
@@ -147,6 +167,7 @@ impl LocalFilter<'_> {
     unsafe fn row_avx2<const P: usize>(
         &self,
         padded: &[f32],
+        by_row: &[f32],
         pad: usize,
         y: usize,
         o: &mut [f32],
@@ -159,7 +180,7 @@ impl LocalFilter<'_> {
         assert!(
             padded.len() >= (P - 1) * ps + (h + 2 * pad) * ws
                 && o.len() >= (P - 1) * hw + hw
-                && self.wts.len() >= taps * hw
+                && by_row.len() >= taps * hw
         );
         // Tap j = (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil]; with
         // ky·dil, kx·dil ≤ 2·pad this is inside the padded plane for every x + 7 < w.
@@ -178,7 +199,8 @@ impl LocalFilter<'_> {
             &toff[..taps]
         };
         let row0 = padded.as_ptr().add(y * ws);
-        let wrow = self.wts.as_ptr().add(y * w);
+        // this row's weights: tap j at wrow + j·w
+        let wrow = by_row.as_ptr().add(y * taps * w);
         let op = o.as_mut_ptr().add(y * w);
         let bias = self.bias.map(|b| b.as_ptr().add(y * w));
         let w16 = w / 16 * 16;
@@ -187,8 +209,8 @@ impl LocalFilter<'_> {
             let mut a0 = [_mm256_setzero_ps(); P];
             let mut a1 = [_mm256_setzero_ps(); P];
             for (j, &t) in toff.iter().enumerate() {
-                let wv0 = _mm256_loadu_ps(wrow.add(j * hw + x));
-                let wv1 = _mm256_loadu_ps(wrow.add(j * hw + x + 8));
+                let wv0 = _mm256_loadu_ps(wrow.add(j * w + x));
+                let wv1 = _mm256_loadu_ps(wrow.add(j * w + x + 8));
                 for p in 0..P {
                     let src = row0.add(p * ps + t + x);
                     a0[p] = _mm256_fmadd_ps(_mm256_loadu_ps(src), wv0, a0[p]);
@@ -208,7 +230,7 @@ impl LocalFilter<'_> {
         if x + 8 <= w {
             let mut a0 = [_mm256_setzero_ps(); P];
             for (j, &t) in toff.iter().enumerate() {
-                let wv0 = _mm256_loadu_ps(wrow.add(j * hw + x));
+                let wv0 = _mm256_loadu_ps(wrow.add(j * w + x));
                 for (p, a) in a0.iter_mut().enumerate() {
                     *a = _mm256_fmadd_ps(_mm256_loadu_ps(row0.add(p * ps + t + x)), wv0, *a);
                 }
