@@ -32,6 +32,7 @@ pub fn run(
             h,
             w,
             wts: &filters[ni * k * k * hw..(ni + 1) * k * k * hw],
+            wts_by_row: false,
             bias: bias.map(|b| &b[ni * hw..(ni + 1) * hw]),
         };
         f.run(

@@ -46,36 +46,111 @@ unsafe fn sq_distance_avx2(
 #[inline(always)]
 fn sq_distance(g: &[f32], f: usize, h: usize, w: usize, oy: isize, ox: isize, s: &mut [f32]) {
     let hw = h * w;
-    // Columns whose tap x + ox is inside: [xa, xb).
-    let xa = (-ox).clamp(0, w as isize) as usize;
-    let xb = (w as isize - ox).clamp(xa as isize, w as isize) as usize;
     for y in 0..h {
         let row = &mut s[y * w..y * w + w];
         row.fill(0.0);
-        let yy = y as isize + oy;
-        let inside_row = yy >= 0 && (yy as usize) < h;
         for fi in 0..f {
-            let c = &g[fi * hw + y * w..fi * hw + y * w + w];
-            if inside_row {
-                let t = &g[fi * hw + yy as usize * w..fi * hw + yy as usize * w + w];
-                for x in 0..xa {
-                    row[x] += (0.0 - c[x]) * (0.0 - c[x]);
-                }
-                if xa < xb {
-                    // xa + ox ≥ 0 and xb + ox ≤ w by the clamps above.
-                    let ts = &t[(xa as isize + ox) as usize..(xb as isize + ox) as usize];
-                    for ((r, &cv), &tv) in row[xa..xb].iter_mut().zip(&c[xa..xb]).zip(ts) {
-                        *r += (tv - cv) * (tv - cv);
-                    }
-                }
-                for x in xb..w {
-                    row[x] += (0.0 - c[x]) * (0.0 - c[x]);
-                }
-            } else {
-                for (r, &cv) in row.iter_mut().zip(c) {
-                    *r += (0.0 - cv) * (0.0 - cv);
-                }
+            let plane = &g[fi * hw..fi * hw + hw];
+            add_sq_differences(row, plane, h, w, y, oy, ox);
+        }
+    }
+}
+
+/// The squared distances of every tap of the k×k window (dilation `dil`) for the pixels of
+/// row y: `s[j·W + x]` for tap j, each summed over f in order exactly as [`tap_sq_distance`].
+/// The taps are the inner loop, so each channel's rows y + oy are read once for all k² taps
+/// while they are in L1 (tap by tap over whole planes, every row of the F channels, H·W
+/// apart, went through the caches k²·2 times).
+pub(crate) fn window_sq_distances(
+    g: &[f32],
+    f: usize,
+    (h, w): (usize, usize),
+    (k, dil): (usize, usize),
+    y: usize,
+    s: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if super::simd::avx2_fma() {
+        // SAFETY: AVX2 is present.
+        unsafe { window_avx2(g, f, (h, w), (k, dil), y, s) };
+        return;
+    }
+    window(g, f, (h, w), (k, dil), y, s);
+}
+
+/// [`window`] compiled for AVX2, as [`sq_distance_avx2`].
+///
+/// # Safety
+/// AVX2 present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn window_avx2(
+    g: &[f32],
+    f: usize,
+    hw: (usize, usize),
+    kd: (usize, usize),
+    y: usize,
+    s: &mut [f32],
+) {
+    window(g, f, hw, kd, y, s);
+}
+
+#[inline(always)]
+fn window(
+    g: &[f32],
+    f: usize,
+    (h, w): (usize, usize),
+    (k, dil): (usize, usize),
+    y: usize,
+    s: &mut [f32],
+) {
+    let hw = h * w;
+    let s = &mut s[..k * k * w];
+    s.fill(0.0);
+    for fi in 0..f {
+        let plane = &g[fi * hw..fi * hw + hw];
+        for (j, row) in s.chunks_exact_mut(w).enumerate() {
+            let (oy, ox) = tap_offset(j, k, dil);
+            add_sq_differences(row, plane, h, w, y, oy, ox);
+        }
+    }
+}
+
+/// `row[x] += (t − c)²` for row y of one channel's `plane` [H,W]: c its value at (y, x), t at
+/// (y + oy, x + ox), 0 outside the image.
+#[inline(always)]
+fn add_sq_differences(
+    row: &mut [f32],
+    plane: &[f32],
+    h: usize,
+    w: usize,
+    y: usize,
+    oy: isize,
+    ox: isize,
+) {
+    // Columns whose tap x + ox is inside: [xa, xb).
+    let xa = (-ox).clamp(0, w as isize) as usize;
+    let xb = (w as isize - ox).clamp(xa as isize, w as isize) as usize;
+    let c = &plane[y * w..y * w + w];
+    let yy = y as isize + oy;
+    if yy >= 0 && (yy as usize) < h {
+        let t = &plane[yy as usize * w..yy as usize * w + w];
+        for x in 0..xa {
+            row[x] += (0.0 - c[x]) * (0.0 - c[x]);
+        }
+        if xa < xb {
+            // xa + ox ≥ 0 and xb + ox ≤ w by the clamps above.
+            let ts = &t[(xa as isize + ox) as usize..(xb as isize + ox) as usize];
+            for ((r, &cv), &tv) in row[xa..xb].iter_mut().zip(&c[xa..xb]).zip(ts) {
+                *r += (tv - cv) * (tv - cv);
             }
+        }
+        for x in xb..w {
+            row[x] += (0.0 - c[x]) * (0.0 - c[x]);
+        }
+    } else {
+        for (r, &cv) in row.iter_mut().zip(c) {
+            *r += (0.0 - cv) * (0.0 - cv);
         }
     }
 }

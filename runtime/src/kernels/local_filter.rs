@@ -32,8 +32,10 @@ pub(crate) struct LocalFilter<'a> {
     pub dil: usize,
     pub h: usize,
     pub w: usize,
-    /// [k², H, W]
+    /// [k², H, W], or [H, k², W] if `wts_by_row`
     pub wts: &'a [f32],
+    /// The weights are grouped by image row already (as SABF computes them)
+    pub wts_by_row: bool,
     /// [H, W], added after the sum
     pub bias: Option<&'a [f32]>,
 }
@@ -44,18 +46,18 @@ impl LocalFilter<'_> {
         let hw = self.h * self.w;
         let pad = (self.k - 1) / 2 * self.dil;
         let avx = simd::avx2_fma();
+        let by_row = self.weights_by_row();
         if pad > self.h.max(self.w) {
             pool::for_each_chunk(
                 threads,
                 out,
                 hw,
                 || (),
-                |_, i, o| self.direct(&x[i * hw..(i + 1) * hw], o),
+                |_, i, o| self.direct(&x[i * hw..(i + 1) * hw], &by_row, o),
             );
             return;
         }
         let (hs, ws) = (self.h + 2 * pad, self.w + 2 * pad);
-        let by_row = self.weights_by_row();
         pool::for_each_chunk(
             threads,
             out,
@@ -69,8 +71,12 @@ impl LocalFilter<'_> {
         );
     }
 
-    /// `wts` [k², H, W] regrouped as [H, k², W]: tap j of pixel (y, x) at `(y·k² + j)·W + x`.
-    fn weights_by_row(&self) -> Vec<f32> {
+    /// The weights as [H, k², W]: tap j of pixel (y, x) at `(y·k² + j)·W + x` (`wts` regrouped
+    /// unless it is grouped by row already).
+    fn weights_by_row(&self) -> std::borrow::Cow<'_, [f32]> {
+        if self.wts_by_row {
+            return std::borrow::Cow::Borrowed(self.wts);
+        }
         let (taps, h, w) = (self.k * self.k, self.h, self.w);
         let mut by_row = vec![0.0f32; taps * h * w];
         for (y, rows) in by_row.chunks_exact_mut(taps * w).enumerate() {
@@ -78,7 +84,7 @@ impl LocalFilter<'_> {
                 row.copy_from_slice(&self.wts[(j * h + y) * w..(j * h + y + 1) * w]);
             }
         }
-        by_row
+        std::borrow::Cow::Owned(by_row)
     }
 
     /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `by_row` ([H, k², W], see
@@ -245,17 +251,16 @@ impl LocalFilter<'_> {
     }
 
     /// Bounds-checked scalar filter of one plane (only for paddings larger than the image).
-    fn direct(&self, x: &[f32], o: &mut [f32]) {
-        let (h, w) = (self.h, self.w);
-        let hw = h * w;
+    fn direct(&self, x: &[f32], by_row: &[f32], o: &mut [f32]) {
+        let (h, w, taps) = (self.h, self.w, self.k * self.k);
         for y in 0..h {
             for xi in 0..w {
                 let mut acc = 0.0f32;
-                for j in 0..self.k * self.k {
+                for j in 0..taps {
                     let (oy, ox) = tap_offset(j, self.k, self.dil);
                     let (yy, xx) = (y as isize + oy, xi as isize + ox);
                     if yy >= 0 && (yy as usize) < h && xx >= 0 && (xx as usize) < w {
-                        acc += x[yy as usize * w + xx as usize] * self.wts[j * hw + y * w + xi];
+                        acc += x[yy as usize * w + xx as usize] * by_row[(y * taps + j) * w + xi];
                     }
                 }
                 o[y * w + xi] = acc + self.bias.map_or(0.0, |b| b[y * w + xi]);

@@ -4,12 +4,12 @@
 //! Per batch item, the k² weights of every pixel are computed once:
 //! `w_j = exp((−½ S_j) / σr²) · sg_j` with `S_j` the squared embedding distance
 //! ([`distance`](super::distance), the same per-pixel order as the reference, so `w_j` and
-//! `Z = 1e−20 + Σ_j w_j` are bit-identical), parallel over the k² taps. They are stored
-//! normalised (`w_j / Z`) and applied to every channel and disparity slice by the shared
+//! `Z = 1e−20 + Σ_j w_j` are bit-identical), parallel over the image rows, grouped by row
+//! ([H][k²][W]). They are stored normalised (`w_j / Z`) and applied to every channel and disparity slice by the shared
 //! [`local_filter`](super::local_filter) core. (Normalising the weights instead of the sum moves
 //! results by an ulp or so, well inside the contract tolerance.)
 
-use super::distance::{tap_offset, tap_sq_distance};
+use super::distance::window_sq_distances;
 use super::local_filter::LocalFilter;
 use super::pool;
 use super::Threads;
@@ -60,6 +60,7 @@ pub fn run(
             h,
             w,
             wts: &wts,
+            wts_by_row: true,
             bias: None,
         };
         lf.run(
@@ -70,7 +71,9 @@ pub fn run(
     }
 }
 
-/// The normalised weights [k², H, W] of one batch item.
+/// The normalised weights of one batch item grouped by image row ([H][k²][W], the layout the
+/// filter reads), parallel over the rows: all k² distances of a row are summed channel by
+/// channel while that channel's rows around y are in L1 ([`window_sq_distances`]).
 #[allow(clippy::too_many_arguments)]
 fn weights(
     e: &[f32],
@@ -82,33 +85,33 @@ fn weights(
     wts: &mut [f32],
     threads: Threads,
 ) {
-    let hw = h * w;
     pool::for_each_chunk(
         threads,
         wts,
-        hw,
-        || (),
-        |_, j, plane| {
-            let (oy, ox) = tap_offset(j, k, p.dilation);
-            tap_sq_distance(e, f, h, w, oy, ox, plane);
-            for s in plane.iter_mut() {
-                *s = ((-0.5 * *s) / p.sigma_r_squared).exp() * p.spatial[j];
+        k * k * w,
+        || vec![0.0f32; w],
+        |z, y, rows| {
+            window_sq_distances(e, f, (h, w), (k, p.dilation), y, rows);
+            for (j, row) in rows.chunks_exact_mut(w).enumerate() {
+                for s in row.iter_mut() {
+                    *s = ((-0.5 * *s) / p.sigma_r_squared).exp() * p.spatial[j];
+                }
+            }
+            // Z in the reference's order (j ascending, per pixel), then normalise.
+            z.fill(-0.0);
+            for row in rows.chunks_exact(w) {
+                for (zi, &wi) in z.iter_mut().zip(row) {
+                    *zi += wi;
+                }
+            }
+            for zi in z.iter_mut() {
+                *zi += WEIGHT_SUM_EPS;
+            }
+            for row in rows.chunks_exact_mut(w) {
+                for (wi, &zi) in row.iter_mut().zip(z.iter()) {
+                    *wi /= zi;
+                }
             }
         },
     );
-    // Z in the reference's order (j ascending, per pixel), then normalise.
-    let mut z = vec![-0.0f32; hw];
-    for plane in wts.chunks(hw) {
-        for (zi, &wi) in z.iter_mut().zip(plane) {
-            *zi += wi;
-        }
-    }
-    for zi in z.iter_mut() {
-        *zi += WEIGHT_SUM_EPS;
-    }
-    for plane in wts.chunks_mut(hw) {
-        for (wi, &zi) in plane.iter_mut().zip(&z) {
-            *wi /= zi;
-        }
-    }
 }
