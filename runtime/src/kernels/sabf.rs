@@ -5,9 +5,10 @@
 //! `w_j = exp((−½ S_j) / σr²) · sg_j` with `S_j` the squared embedding distance
 //! ([`distance`](super::distance), the same per-pixel order as the reference, so `w_j` and
 //! `Z = 1e−20 + Σ_j w_j` are bit-identical), parallel over the image rows, grouped by row
-//! ([H][k²][W]). They are stored normalised (`w_j / Z`) and applied to every channel and disparity slice by the shared
-//! [`local_filter`](super::local_filter) core. (Normalising the weights instead of the sum moves
-//! results by an ulp or so, well inside the contract tolerance.)
+//! ([H][k²][W]). They are stored normalised (`w_j / Z`) and applied to every channel and
+//! disparity slice by the shared [`local_filter`](super::local_filter) core. (Normalising the
+//! weights instead of the sum moves results by an ulp or so, well inside the contract
+//! tolerance.)
 
 use super::distance::window_sq_distances;
 use super::local_filter::LocalFilter;
