@@ -7,9 +7,11 @@
 //! unconditional load and the borders need no special case), each row just before the first
 //! output row that reads it, with the input a few rows further on prefetched; the weights of
 //! one image row (k² rows of W floats) stay in L1 while the group's planes stream through them.
-//! They are regrouped by image row first ([H][k²][W], once per call): in `wts` the k² rows
-//! of one image row are H·W apart, a multiple of 4 KiB at the networks' sizes, so they share
-//! a few sets of every cache level, and an 8-way L2 (512 KiB on Zen) evicts them on each row.
+//! They are regrouped first (once per call, [`Weights`]): by image row, and in a row by
+//! blocks of 16 pixels, so that the weights stream through the caches in the order the
+//! filter reads them. In `wts` the k² rows of one image row are H·W apart, a multiple of
+//! 4 KiB at the networks' sizes: they shared a few sets of every cache level, and an 8-way
+//! L2 (512 KiB on Zen) evicted them on each row.
 //! **SIMD.** 8 pixels per vector; one weight load feeds the FMAs of all planes of the group.
 //! If the padding would be larger than the image (huge dilations) a direct scalar path with
 //! bounds checks runs instead.
@@ -26,6 +28,32 @@ const GROUP: usize = 4;
 /// dilation 2, on a 2-core Xeon VM: 4 rows −12% (1 thread) / −10% (2 threads), 12 rows −9% / −8%
 /// (the copy spread over the rows alone: −4% / within noise).
 const PREFETCH_ROWS: usize = 4;
+
+/// The weights as the filter reads them: per image row, the pixels in blocks of 16, each
+/// block's k² taps one after the other ([W/16][k²][16]), then the row's last W mod 16 pixels
+/// as [k²][W mod 16]. A block's 400 weights (k = 5) are one contiguous run, read in order.
+struct Weights {
+    taps: usize,
+    w: usize,
+    data: Vec<f32>,
+}
+
+impl Weights {
+    /// Floats per pixel block.
+    const BLOCK: usize = 16;
+
+    /// Where tap j of pixel (y, x) is.
+    fn index(&self, y: usize, j: usize, x: usize) -> usize {
+        let (taps, w) = (self.taps, self.w);
+        let w16 = w / Self::BLOCK * Self::BLOCK;
+        y * taps * w
+            + if x < w16 {
+                (x / Self::BLOCK * taps + j) * Self::BLOCK + x % Self::BLOCK
+            } else {
+                w16 * taps + j * (w - w16) + (x - w16)
+            }
+    }
+}
 
 pub(crate) struct LocalFilter<'a> {
     pub k: usize,
@@ -46,14 +74,14 @@ impl LocalFilter<'_> {
         let hw = self.h * self.w;
         let pad = (self.k - 1) / 2 * self.dil;
         let avx = simd::avx2_fma();
-        let by_row = self.weights_by_row();
+        let wb = self.weights();
         if pad > self.h.max(self.w) {
             pool::for_each_chunk(
                 threads,
                 out,
                 hw,
                 || (),
-                |_, i, o| self.direct(&x[i * hw..(i + 1) * hw], &by_row, o),
+                |_, i, o| self.direct(&x[i * hw..(i + 1) * hw], &wb, o),
             );
             return;
         }
@@ -66,29 +94,37 @@ impl LocalFilter<'_> {
             |padded, i, o| {
                 let planes = o.len() / hw;
                 let xin = &x[i * GROUP * hw..i * GROUP * hw + planes * hw];
-                self.padded_planes(xin, &by_row, padded, planes, pad, o, avx);
+                self.padded_planes(xin, &wb, padded, planes, pad, o, avx);
             },
         );
     }
 
-    /// The weights as [H, k², W]: tap j of pixel (y, x) at `(y·k² + j)·W + x` (`wts` regrouped
-    /// unless it is grouped by row already).
-    fn weights_by_row(&self) -> std::borrow::Cow<'_, [f32]> {
-        if self.wts_by_row {
-            return std::borrow::Cow::Borrowed(self.wts);
-        }
+    /// `wts` in the filter's layout ([`Weights`]).
+    fn weights(&self) -> Weights {
         let (taps, h, w) = (self.k * self.k, self.h, self.w);
-        let mut by_row = vec![0.0f32; taps * h * w];
-        for (y, rows) in by_row.chunks_exact_mut(taps * w).enumerate() {
-            for (j, row) in rows.chunks_exact_mut(w).enumerate() {
-                row.copy_from_slice(&self.wts[(j * h + y) * w..(j * h + y + 1) * w]);
+        let mut wb = Weights {
+            taps,
+            w,
+            data: vec![0.0f32; taps * h * w],
+        };
+        for y in 0..h {
+            for j in 0..taps {
+                let src = if self.wts_by_row {
+                    y * taps + j
+                } else {
+                    j * h + y
+                } * w;
+                for (x, &v) in self.wts[src..src + w].iter().enumerate() {
+                    let i = wb.index(y, j, x);
+                    wb.data[i] = v;
+                }
             }
         }
-        std::borrow::Cow::Owned(by_row)
+        wb
     }
 
-    /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `by_row` ([H, k², W], see
-    /// [`Self::weights_by_row`]), through `padded`: planes of stride
+    /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `wb`, through `padded`:
+    /// planes of stride
     /// `(h + 2·pad) · (w + 2·pad)` whose border is zero. Each input row is copied into the
     /// interior just before the first output row that reads it: the copy streams `xin` from
     /// memory, and spread over the rows' arithmetic it overlaps it (copied up front, all planes
@@ -97,7 +133,7 @@ impl LocalFilter<'_> {
     fn padded_planes(
         &self,
         xin: &[f32],
-        by_row: &[f32],
+        wb: &Weights,
         padded: &mut [f32],
         planes: usize,
         pad: usize,
@@ -139,12 +175,12 @@ impl LocalFilter<'_> {
                 // SAFETY: AVX2+FMA present; bounds of every access are asserted in the callee.
                 // A full group runs with all planes in registers, a partial one plane by plane.
                 if planes == GROUP {
-                    x0 = unsafe { self.row_avx2::<GROUP>(padded, by_row, pad, y, o) };
+                    x0 = unsafe { self.row_avx2::<GROUP>(padded, wb, pad, y, o) };
                 } else {
                     for p in 0..planes {
                         x0 = unsafe {
                             let (pp, op) = (&padded[p * ps..], &mut o[p * hw..]);
-                            self.row_avx2::<1>(pp, by_row, pad, y, op)
+                            self.row_avx2::<1>(pp, wb, pad, y, op)
                         };
                     }
                 }
@@ -156,8 +192,7 @@ impl LocalFilter<'_> {
                     let mut acc = 0.0f32;
                     for j in 0..taps {
                         let (ky, kx) = (j / k, j % k);
-                        acc += padded[base + ky * dil * ws + kx * dil]
-                            * by_row[(y * taps + j) * w + x];
+                        acc += padded[base + ky * dil * ws + kx * dil] * wb.data[wb.index(y, j, x)];
                     }
                     o[p * hw + y * w + x] = acc + self.bias.map_or(0.0, |b| b[y * w + x]);
                 }
@@ -173,7 +208,7 @@ impl LocalFilter<'_> {
     unsafe fn row_avx2<const P: usize>(
         &self,
         padded: &[f32],
-        by_row: &[f32],
+        wb: &Weights,
         pad: usize,
         y: usize,
         o: &mut [f32],
@@ -186,7 +221,9 @@ impl LocalFilter<'_> {
         assert!(
             padded.len() >= (P - 1) * ps + (h + 2 * pad) * ws
                 && o.len() >= (P - 1) * hw + hw
-                && by_row.len() >= taps * hw
+                && wb.data.len() >= taps * hw
+                && wb.taps == taps
+                && wb.w == w
         );
         // Tap j = (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil]; with
         // ky·dil, kx·dil ≤ 2·pad this is inside the padded plane for every x + 7 < w.
@@ -205,8 +242,9 @@ impl LocalFilter<'_> {
             &toff[..taps]
         };
         let row0 = padded.as_ptr().add(y * ws);
-        // this row's weights: tap j at wrow + j·w
-        let wrow = by_row.as_ptr().add(y * taps * w);
+        // this row's weights ([`Weights`]): block b's tap j at wrow + (b·k² + j)·16, the
+        // tail's at wrow + w16·k² + j·(w − w16)
+        let wrow = wb.data.as_ptr().add(y * taps * w);
         let op = o.as_mut_ptr().add(y * w);
         let bias = self.bias.map(|b| b.as_ptr().add(y * w));
         let w16 = w / 16 * 16;
@@ -215,8 +253,8 @@ impl LocalFilter<'_> {
             let mut a0 = [_mm256_setzero_ps(); P];
             let mut a1 = [_mm256_setzero_ps(); P];
             for (j, &t) in toff.iter().enumerate() {
-                let wv0 = _mm256_loadu_ps(wrow.add(j * w + x));
-                let wv1 = _mm256_loadu_ps(wrow.add(j * w + x + 8));
+                let blk = wrow.add((x / 16 * taps + j) * 16);
+                let (wv0, wv1) = (_mm256_loadu_ps(blk), _mm256_loadu_ps(blk.add(8)));
                 for p in 0..P {
                     let src = row0.add(p * ps + t + x);
                     a0[p] = _mm256_fmadd_ps(_mm256_loadu_ps(src), wv0, a0[p]);
@@ -236,7 +274,7 @@ impl LocalFilter<'_> {
         if x + 8 <= w {
             let mut a0 = [_mm256_setzero_ps(); P];
             for (j, &t) in toff.iter().enumerate() {
-                let wv0 = _mm256_loadu_ps(wrow.add(j * w + x));
+                let wv0 = _mm256_loadu_ps(wrow.add(w16 * taps + j * (w - w16)));
                 for (p, a) in a0.iter_mut().enumerate() {
                     *a = _mm256_fmadd_ps(_mm256_loadu_ps(row0.add(p * ps + t + x)), wv0, *a);
                 }
@@ -251,7 +289,7 @@ impl LocalFilter<'_> {
     }
 
     /// Bounds-checked scalar filter of one plane (only for paddings larger than the image).
-    fn direct(&self, x: &[f32], by_row: &[f32], o: &mut [f32]) {
+    fn direct(&self, x: &[f32], wb: &Weights, o: &mut [f32]) {
         let (h, w, taps) = (self.h, self.w, self.k * self.k);
         for y in 0..h {
             for xi in 0..w {
@@ -260,7 +298,7 @@ impl LocalFilter<'_> {
                     let (oy, ox) = tap_offset(j, self.k, self.dil);
                     let (yy, xx) = (y as isize + oy, xi as isize + ox);
                     if yy >= 0 && (yy as usize) < h && xx >= 0 && (xx as usize) < w {
-                        acc += x[yy as usize * w + xx as usize] * by_row[(y * taps + j) * w + xi];
+                        acc += x[yy as usize * w + xx as usize] * wb.data[wb.index(y, j, xi)];
                     }
                 }
                 o[y * w + xi] = acc + self.bias.map_or(0.0, |b| b[y * w + xi]);
