@@ -14,12 +14,13 @@
 //!
 //! **SIMD.** 8 neighbouring pixels per vector; [`DGROUP`] disparities of two rows are computed
 //! together ([`pair_chunks_avx2`]): each input vector feeds both rows and each filter vector
-//! the whole group, so the kernel is bound by the multiplies rather than the loads. Rows and
-//! disparities at the volume's edges (whose taps read the centre value) run one row at a time
-//! ([`chunks_avx2`]). The r pixels at each end of a row, whose horizontal taps leave the image,
-//! run 8 pixels at a time with those taps blended to the centre value ([`edge_chunk_avx2`]:
-//! one-by-one on the scalar path they took 13% of a GANet-sized run for 0.8% of its pixels);
-//! only segments narrower than a vector and radii above 2 are scalar.
+//! the whole group, so the kernel is bound by the multiplies rather than the loads; its input
+//! rows are prefetched two chunks ahead ([`PREFETCH_AHEAD`]). Rows and disparities at the
+//! volume's edges (whose taps read the centre value) run one row at a time ([`chunks_avx2`]).
+//! The r pixels at each end of a row, whose horizontal taps leave the image, run 8 pixels at
+//! a time with those taps blended to the centre value ([`edge_chunk_avx2`]: one-by-one on the
+//! scalar path they took 13% of a GANet-sized run for 0.8% of its pixels); only segments
+//! narrower than a vector and radii above 2 are scalar.
 
 use super::pool::{self, SharedOut};
 use super::simd;
@@ -33,6 +34,12 @@ const SEGMENT: usize = 128;
 /// groups; at 576 bytes they spread over all 64 sets (cachegrind, 32 KiB 8-way L1: the pair
 /// kernel's L1 read misses 712 K → 447 K at [1,25,24,528]).
 const TAP_STRIDE: usize = SEGMENT + 16;
+/// How far ahead (floats) the pair kernel prefetches its input rows: every other chunk, one
+/// line of each of its (DGROUP + 2)·(2r + 2) input row streams, two chunks ahead. The streams
+/// are disparity planes H·W apart, too many for the hardware prefetchers. Measured on a 2-core
+/// Zen 3 VM, [1,193,288,528] ×2, 2 threads, 6 alternating rounds: 163–212 ms against 187–213
+/// without (24 floats ahead: 167–206; 32: 173–243).
+const PREFETCH_AHEAD: usize = 16;
 /// Output rows per work item (see [`pass`]).
 const BAND: usize = 4;
 /// Disparities computed together: independent accumulation chains that hide the add latency
@@ -596,6 +603,16 @@ unsafe fn pair_chunks_avx2<const S: usize>(
     let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
     for c in 0..n8 + last as usize {
         let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
+        if c % 2 == 0 {
+            for p in 0..DGROUP + 2 {
+                for k in 0..=S {
+                    // (a hint: it never faults, so the address may wrap past the volume)
+                    let row = (d0 + p - 1) * hw + (y - r + k) * w + xi - r;
+                    let a = xp.wrapping_add(row + PREFETCH_AHEAD);
+                    _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                }
+            }
+        }
         let mut acc = [[_mm256_setzero_ps(); DGROUP]; 2];
         for od in 0..3 {
             // input row k (k = 0..=S) is y − r + k: dy = k for row y (k < S), k − 1 for y + 1
