@@ -14,6 +14,9 @@
 //! once before and once after the kernels; the table uses the better of the two. Override
 //! with `DAFC_TRIAD_GBS`, `DAFC_WRITE_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`. The
 //! cost volume, which only streams its output, is bounded by the streaming-write bandwidth.
+//! The kernel's median sample is the main figure; its best sample is shown beside it, the
+//! like-for-like figure against probes that keep their better run (on a VM whose neighbours
+//! take memory bandwidth and cache, the median moves by a third between runs).
 //! A second table compares SGA's two plans for its down scan (`sga::Plan`), each forced.
 
 #[path = "../tests/kernels_support/mod.rs"]
@@ -25,7 +28,7 @@ mod bench_support;
 #[allow(dead_code)]
 mod roofline;
 
-use bench_support::{measure, median};
+use bench_support::{best, measure, median};
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
 use dafc_runtime::kernels::{run_into, sga, Threads};
@@ -382,20 +385,21 @@ fn main() {
     };
     println!("\nroofline probe before: {}", show(before));
     println!("roofline probe after:  {}", show(after));
-    let best = |i: usize| before[i].max(after[i]);
+    let better = |i: usize| before[i].max(after[i]);
     let (bw, wbw, fma, muladd) = (
-        env_f64("DAFC_TRIAD_GBS", best(0)),
-        env_f64("DAFC_WRITE_GBS", best(1)),
-        env_f64("DAFC_PEAK_GFLOPS", best(2)),
-        env_f64("DAFC_MULADD_GFLOPS", best(3)),
+        env_f64("DAFC_TRIAD_GBS", better(0)),
+        env_f64("DAFC_WRITE_GBS", better(1)),
+        env_f64("DAFC_PEAK_GFLOPS", better(2)),
+        env_f64("DAFC_MULADD_GFLOPS", better(3)),
     );
     println!(
         "roofline used: {bw:.1} GB/s triad, {wbw:.1} GB/s streaming write, {fma:.1} GFLOP/s FMA, {muladd:.1} GFLOP/s mul+add"
     );
-    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | reference measured |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---|");
+    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | best sample (ms) | best, % of roofline | reference measured |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|");
     for b in &all {
         let t = median(&format!("{}/optimized_2t", b.name));
+        let tb = best(&format!("{}/optimized_2t", b.name));
         let r = median(&format!("{}/reference", b.name)) * b.scale;
         let (peak, peak_name) = if b.muladd {
             (muladd, "mul+add")
@@ -414,7 +418,7 @@ fn main() {
             (compute, peak_name)
         };
         println!(
-            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {by} | {:.0}% | {} |",
+            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {by} | {:.0}% | {:.2} | {:.0}% | {} |",
             b.name,
             t * 1e3,
             r * 1e3,
@@ -423,6 +427,8 @@ fn main() {
             b.flops / t / 1e9,
             bound * 1e3,
             100.0 * bound / t,
+            tb * 1e3,
+            100.0 * bound / tb,
             b.note
         );
     }

@@ -116,8 +116,8 @@ pub fn measure(c: &mut Criterion, group: &str, id: &str, flat: bool, mut f: impl
     g.finish();
 }
 
-/// The median recorded time per iteration of "group/id" (NaN if it never ran).
-pub fn median(key: &str) -> f64 {
+/// The recorded times per iteration of "group/id", sorted.
+fn sorted_times(key: &str) -> Vec<f64> {
     let mut v: Vec<f64> = TIMES
         .lock()
         .unwrap()
@@ -126,5 +126,16 @@ pub fn median(key: &str) -> f64 {
         .map(|(_, t)| *t)
         .collect();
     v.sort_by(|a, b| a.total_cmp(b));
+    v
+}
+
+/// The median recorded time per iteration of "group/id" (NaN if it never ran).
+pub fn median(key: &str) -> f64 {
+    let v = sorted_times(key);
     v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// The best (lowest) recorded time per iteration of "group/id" (NaN if it never ran).
+pub fn best(key: &str) -> f64 {
+    sorted_times(key).first().copied().unwrap_or(f64::NAN)
 }
