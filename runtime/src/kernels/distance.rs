@@ -1,4 +1,6 @@
-//! Squared feature distances between each pixel and one tap of its window (PAC, SABF).
+//! Squared feature distances between each pixel and the taps of its window: one tap over the
+//! whole image ([`tap_sq_distance`], PAC) or every tap for one image row
+//! ([`window_sq_distances`], SABF).
 //!
 //! `s[y,x] = Σ_f (g[f, y+oy, x+ox] − g[f, y, x])²` with the tap value 0 outside the image (the
 //! reference zero-pads the guide/embedding too). The sum runs over f in order for every pixel,
