@@ -107,6 +107,8 @@ impl LocalFilter<'_> {
             w,
             data: vec![0.0f32; taps * h * w],
         };
+        let b = Weights::BLOCK;
+        let w16 = w / b * b;
         for y in 0..h {
             for j in 0..taps {
                 let src = if self.wts_by_row {
@@ -114,21 +116,25 @@ impl LocalFilter<'_> {
                 } else {
                     j * h + y
                 } * w;
-                for (x, &v) in self.wts[src..src + w].iter().enumerate() {
-                    let i = wb.index(y, j, x);
-                    wb.data[i] = v;
+                let row = &self.wts[src..src + w];
+                // block by block (16 floats at a time), then the tail
+                for x in (0..w16).step_by(b) {
+                    let at = wb.index(y, j, x);
+                    wb.data[at..at + b].copy_from_slice(&row[x..x + b]);
                 }
+                let at = wb.index(y, j, w16);
+                wb.data[at..at + w - w16].copy_from_slice(&row[w16..]);
             }
         }
         wb
     }
 
     /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `wb`, through `padded`:
-    /// planes of stride
-    /// `(h + 2·pad) · (w + 2·pad)` whose border is zero. Each input row is copied into the
-    /// interior just before the first output row that reads it: the copy streams `xin` from
-    /// memory, and spread over the rows' arithmetic it overlaps it (copied up front, all planes
-    /// of a group at once, it took a quarter of the time, single-threaded at [1,64,48,64,128]).
+    /// planes of stride `(h + 2·pad) · (w + 2·pad)` whose border is zero. Each input row is
+    /// copied into the interior just before the first output row that reads it: the copy
+    /// streams `xin` from memory, and spread over the rows' arithmetic it overlaps it (copied
+    /// up front, all planes of a group at once, it took a quarter of the time, single-threaded
+    /// at [1,64,48,64,128]).
     #[allow(clippy::too_many_arguments)]
     fn padded_planes(
         &self,
@@ -303,6 +309,38 @@ impl LocalFilter<'_> {
                 }
                 o[y * w + xi] = acc + self.bias.map_or(0.0, |b| b[y * w + xi]);
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Weights;
+
+    /// The layout is a permutation: every (y, j, x) has its own place inside the buffer, and a
+    /// full block's 16 pixels of one tap are consecutive (the vector loads read them so).
+    #[test]
+    fn weights_layout_is_a_permutation_with_consecutive_blocks() {
+        for (taps, h, w) in [(9, 3, 8), (25, 2, 16), (25, 3, 20), (9, 2, 33), (1, 1, 1)] {
+            let wb = Weights {
+                taps,
+                w,
+                data: Vec::new(),
+            };
+            let mut seen = vec![false; taps * h * w];
+            for y in 0..h {
+                for j in 0..taps {
+                    for x in 0..w {
+                        let i = wb.index(y, j, x);
+                        assert!(!seen[i], "taps {taps} w {w}: ({y}, {j}, {x}) reuses {i}");
+                        seen[i] = true;
+                        if x % 16 != 0 && x < w / 16 * 16 {
+                            assert_eq!(i, wb.index(y, j, x - 1) + 1);
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&s| s));
         }
     }
 }
