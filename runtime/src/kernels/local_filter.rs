@@ -74,7 +74,7 @@ impl LocalFilter<'_> {
         let hw = self.h * self.w;
         let pad = (self.k - 1) / 2 * self.dil;
         let avx = simd::avx2_fma();
-        let wb = self.weights();
+        let wb = self.weights(threads);
         if pad > self.h.max(self.w) {
             pool::for_each_chunk(
                 threads,
@@ -100,33 +100,41 @@ impl LocalFilter<'_> {
     }
 
     /// `wts` in the filter's layout ([`Weights`]).
-    fn weights(&self) -> Weights {
+    /// Parallel over image rows (each row's weights are one run of the result).
+    fn weights(&self, threads: Threads) -> Weights {
         let (taps, h, w) = (self.k * self.k, self.h, self.w);
-        let mut wb = Weights {
+        let mut data = vec![0.0f32; taps * h * w];
+        let (b, w16) = (Weights::BLOCK, w / Weights::BLOCK * Weights::BLOCK);
+        // (the layout of one row: `index` with y = 0)
+        let at = Weights {
             taps,
             w,
-            data: vec![0.0f32; taps * h * w],
+            data: Vec::new(),
         };
-        let b = Weights::BLOCK;
-        let w16 = w / b * b;
-        for y in 0..h {
-            for j in 0..taps {
-                let src = if self.wts_by_row {
-                    y * taps + j
-                } else {
-                    j * h + y
-                } * w;
-                let row = &self.wts[src..src + w];
-                // block by block (16 floats at a time), then the tail
-                for x in (0..w16).step_by(b) {
-                    let at = wb.index(y, j, x);
-                    wb.data[at..at + b].copy_from_slice(&row[x..x + b]);
+        pool::for_each_chunk(
+            threads,
+            &mut data,
+            taps * w,
+            || (),
+            |_, y, dst| {
+                for j in 0..taps {
+                    let src = if self.wts_by_row {
+                        y * taps + j
+                    } else {
+                        j * h + y
+                    } * w;
+                    let row = &self.wts[src..src + w];
+                    // block by block (16 floats at a time), then the tail
+                    for x in (0..w16).step_by(b) {
+                        let i = at.index(0, j, x);
+                        dst[i..i + b].copy_from_slice(&row[x..x + b]);
+                    }
+                    let i = at.index(0, j, w16);
+                    dst[i..i + w - w16].copy_from_slice(&row[w16..]);
                 }
-                let at = wb.index(y, j, w16);
-                wb.data[at..at + w - w16].copy_from_slice(&row[w16..]);
-            }
-        }
-        wb
+            },
+        );
+        Weights { taps, w, data }
     }
 
     /// `xin` [planes, H, W] → `o` [planes, H, W] with the weights `wb`, through `padded`:
