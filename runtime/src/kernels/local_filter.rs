@@ -44,14 +44,17 @@ impl Weights {
 
     /// Where tap j of pixel (y, x) is.
     fn index(&self, y: usize, j: usize, x: usize) -> usize {
-        let (taps, w) = (self.taps, self.w);
+        y * self.taps * self.w + Self::in_row(self.taps, self.w, j, x)
+    }
+
+    /// Where tap j of pixel x is within its image row's `taps · w` weights.
+    fn in_row(taps: usize, w: usize, j: usize, x: usize) -> usize {
         let w16 = w / Self::BLOCK * Self::BLOCK;
-        y * taps * w
-            + if x < w16 {
-                (x / Self::BLOCK * taps + j) * Self::BLOCK + x % Self::BLOCK
-            } else {
-                w16 * taps + j * (w - w16) + (x - w16)
-            }
+        if x < w16 {
+            (x / Self::BLOCK * taps + j) * Self::BLOCK + x % Self::BLOCK
+        } else {
+            w16 * taps + j * (w - w16) + (x - w16)
+        }
     }
 }
 
@@ -105,12 +108,7 @@ impl LocalFilter<'_> {
         let (taps, h, w) = (self.k * self.k, self.h, self.w);
         let mut data = vec![0.0f32; taps * h * w];
         let (b, w16) = (Weights::BLOCK, w / Weights::BLOCK * Weights::BLOCK);
-        // (the layout of one row: `index` with y = 0)
-        let at = Weights {
-            taps,
-            w,
-            data: Vec::new(),
-        };
+        let at = |j, x| Weights::in_row(taps, w, j, x);
         pool::for_each_chunk(
             threads,
             &mut data,
@@ -126,10 +124,10 @@ impl LocalFilter<'_> {
                     let row = &self.wts[src..src + w];
                     // block by block (16 floats at a time), then the tail
                     for x in (0..w16).step_by(b) {
-                        let i = at.index(0, j, x);
+                        let i = at(j, x);
                         dst[i..i + b].copy_from_slice(&row[x..x + b]);
                     }
-                    let i = at.index(0, j, w16);
+                    let i = at(j, w16);
                     dst[i..i + w - w16].copy_from_slice(&row[w16..]);
                 }
             },
