@@ -57,12 +57,9 @@ pub fn run(
     out: &mut [f32],
     threads: Threads,
 ) {
-    let mut tmp = if iterations > 1 {
-        // 117 MB at GANet's size: on huge pages it takes 1/512 as many first-touch faults
-        crate::alloc::zeroed_f32(out.len())
-    } else {
-        Vec::new()
-    };
+    // 117 MB at GANet's size, kept for the next call (see `kept`); every pass writes all of
+    // its destination before the next reads it
+    let mut tmp = super::kept::take(if iterations > 1 { out.len() } else { 0 });
     let avx = simd::avx2_fma();
     for it in 0..iterations {
         // The pass writing `out` is the last one; before it, passes alternate with `tmp`.

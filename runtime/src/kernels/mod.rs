@@ -31,6 +31,7 @@ pub mod corr1d;
 pub mod deconv;
 pub mod dfn;
 mod distance;
+mod kept;
 pub mod lga;
 mod local_filter;
 pub mod pac;
