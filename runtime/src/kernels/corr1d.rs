@@ -6,17 +6,25 @@
 //! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8]): a block's channel
 //! sum then reads one contiguous run of the left row, where in `L` its channels are H·W apart
 //! (a multiple of 4 KiB on the networks' sizes: all in the same few L1 sets, and on as many
-//! pages as channels).
-//! **SIMD.** A block of 8 pixels × 8 disparities is kept in 8 accumulators: per channel one
-//! left load feeds 8 FMAs (1.125 loads per FMA). The channel sum runs in order (FMA).
-//! Planes d ≥ W and the triangle x < d are written as zeros.
+//! pages as channels). Those copies wait on memory (the C rows, H·W apart, share the same few
+//! cache sets, so the prefetchers cannot run ahead): each channel's copy asks for the rows of
+//! the channel [`AHEAD`] further on.
+//! **SIMD.** Tiles of 8 pixels × 8 disparities, two at a time along a diagonal, where their
+//! right-image vectors coincide ([`tiles_avx2`]): 0.75 loads per FMA. The channel sum runs in
+//! order (FMA). Planes d ≥ W and the triangle x < d are written as zeros.
 
 use super::pool::{self, SharedOut};
 use super::simd;
 use super::Threads;
 
-/// Disparities per register block.
+/// Disparities per tile.
 const DB: usize = 8;
+/// How many channels ahead the row copies prefetch. The rows of one image row, H·W apart, fall
+/// into the same L1 sets: with 2 channels ahead, 6 of their lines (2 channels, left and right,
+/// and the one being copied) share a set of 8 ways. Measured on a 2-core Zen 3 VM, [1,128,64,128]
+/// D48, one thread, best of 30, 3 rounds: 2.47–2.87 ms (2 ahead), 2.47–2.75 (3), 2.59–2.80 (6),
+/// 3.07–3.41 without.
+const AHEAD: usize = 2;
 
 /// `shape` = [N,C,H,W] of `l` and `r`; `out` [N,D,H,W].
 pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], threads: Threads) {
@@ -35,6 +43,11 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
             let (ni, y) = (item / h, item % h);
             for ci in 0..c {
                 let src = (ni * c + ci) * hw + y * w;
+                if ci + AHEAD < c {
+                    let s2 = src + AHEAD * hw;
+                    simd::prefetch(&r[s2..s2 + w]);
+                    simd::prefetch(&l[s2..s2 + w]);
+                }
                 rp[ci * stride + pad..ci * stride + pad + w].copy_from_slice(&r[src..src + w]);
                 // (only the AVX2 kernel reads the blocks; the scalar path reads `l` itself)
                 let blocked = if avx { w / 8 * 8 } else { 0 };
@@ -43,8 +56,8 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                 }
             }
             let lrow = &l[ni * c * hw + y * w..];
-            // SAFETY: item (ni, y) alone writes row y of the planes of batch item ni; one
-            // window per plane row, dropped before the next is made.
+            // SAFETY: item (ni, y) alone writes row y of the planes of batch item ni; the
+            // windows are rows of distinct planes (disjoint).
             let row = |d: usize| unsafe { shared.slice((ni * dmax + d) * hw + y * w, w) };
             let g = Geom {
                 c,
@@ -53,15 +66,20 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                 pad,
                 stride,
             };
-            let mut d0 = 0;
-            while d0 < de {
-                let nb = DB.min(de - d0);
-                let mut rows: Vec<&mut [f32]> = (d0..d0 + nb).map(row).collect();
-                block(&g, lrow, lp, rp, d0, &mut rows, avx);
-                for (i, o) in rows.iter_mut().enumerate() {
-                    o[..(d0 + i).min(w)].fill(0.0);
-                }
-                d0 += nb;
+            // every disparity row of image row y (distinct planes)
+            let mut rows: Vec<&mut [f32]> = (0..de).map(row).collect();
+            // full blocks of DB disparities: vector pixels in tile pairs, the rest one by one
+            let full = if avx { de / DB * DB } else { 0 };
+            let mut x0 = 0;
+            #[cfg(target_arch = "x86_64")]
+            if full > 0 {
+                // SAFETY: AVX2+FMA present; the callee asserts the bounds of every access.
+                x0 = unsafe { tiles_avx2(&g, lp, rp, &mut rows[..full]) };
+            }
+            scalar(&g, lrow, rp, 0, x0, &mut rows[..full]);
+            scalar(&g, lrow, rp, full, 0, &mut rows[full..]);
+            for (d, o) in rows.iter_mut().enumerate() {
+                o[..d.min(w)].fill(0.0);
             }
             for d in de..dmax {
                 row(d).fill(0.0);
@@ -78,24 +96,9 @@ struct Geom {
     stride: usize,
 }
 
-/// Disparities `d0 .. d0 + rows.len()` of one row: `rows[i][x]` = correlation at d0 + i.
-/// `lrow`: the left row in `L`; `lp`: its full blocks of 8 pixels, blocked (see the module docs).
-fn block(
-    g: &Geom,
-    lrow: &[f32],
-    lp: &[f32],
-    rp: &[f32],
-    d0: usize,
-    rows: &mut [&mut [f32]],
-    avx: bool,
-) {
-    let mut x0 = 0;
-    #[cfg(target_arch = "x86_64")]
-    if avx && rows.len() == DB {
-        // SAFETY: AVX2+FMA present; the callee asserts the bounds of every access.
-        x0 = unsafe { block_avx2(g, lp, rp, d0, rows) };
-    }
-    let _ = (avx, lp);
+/// Pixels `x0..` of the disparities `d0 .. d0 + rows.len()` of one row, one by one:
+/// `rows[i][x]` = correlation at d0 + i. `lrow`: the left row in `L`.
+fn scalar(g: &Geom, lrow: &[f32], rp: &[f32], d0: usize, x0: usize, rows: &mut [&mut [f32]]) {
     for (i, o) in rows.iter_mut().enumerate() {
         let d = d0 + i;
         // x < d is zeroed by the caller; start at the first x with a real right pixel.
@@ -109,38 +112,86 @@ fn block(
     }
 }
 
+/// The vector pixels (the first W/8·8) of `rows` (disparities 0 .., a whole number of blocks
+/// of [`DB`]) in tiles of 8 pixels × [`DB`] disparities; returns the first pixel not done.
+///
+/// Tile (b, k) (pixels 8b.., disparities 8k..) reads `R[x − d]` at `8(b − k) + lane − i` for
+/// its disparity 8k + i, exactly where tile (b + 1, k + 1) reads for 8(k + 1) + i: the two are
+/// computed together, each right vector feeding both tiles' FMAs. In halves of 4 disparities
+/// (8 accumulators) that is 2 left and 4 right loads per 8 FMAs, against 1 + 8 for one tile,
+/// whose unaligned right loads (half of them crossing a cache line) bound it. Tiles wholly in
+/// the zero triangle (b < k) are skipped; the caller zeroes x < d.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn block_avx2(
-    g: &Geom,
-    lp: &[f32],
-    rp: &[f32],
-    d0: usize,
-    rows: &mut [&mut [f32]],
-) -> usize {
+unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> usize {
     use std::arch::x86_64::*;
     let w8 = g.w / 8 * 8;
-    assert!(rows.len() == DB && rows.iter().all(|o| o.len() == g.w));
-    assert!(lp.len() >= g.c * w8 && rp.len() >= g.c * g.stride && d0 + DB <= g.pad);
-    // Right index pad + x − d ≥ pad − (d0 + DB − 1) ≥ 1 and ≤ pad + w − 1: inside the row.
+    let (nxb, nkb) = (w8 / 8, rows.len() / DB);
+    assert!(rows.len().is_multiple_of(DB) && rows.iter().all(|o| o.len() == g.w));
+    assert!(lp.len() >= g.c * w8 && rp.len() >= g.c * g.stride && rows.len() <= g.pad);
+    // Right index pad + 8(b − k) − i + lane with b ≥ k, i < DB ≤ pad: ≥ 1, and ≤ pad + w8 − 1.
     let (lpp, rpp) = (lp.as_ptr(), rp.as_ptr());
-    for x in (0..w8).step_by(8) {
-        if x + 7 < d0 {
-            continue; // the whole block is in the zero triangle
-        }
-        let mut acc = [_mm256_setzero_ps(); DB];
-        // the block's channels, 8 floats each, one after the other
-        let lb = lpp.add(x * g.c);
-        for ci in 0..g.c {
-            let lv = _mm256_loadu_ps(lb.add(ci * 8));
-            let rb = rpp.add(ci * g.stride + g.pad + x - d0);
-            for (i, a) in acc.iter_mut().enumerate() {
-                *a = _mm256_fmadd_ps(lv, _mm256_loadu_ps(rb.sub(i)), *a);
+    // left block b, channel ci; right row ci from pixel 8(b − k)
+    let lb = |b: usize| lpp.add(b * g.c * 8);
+    let rb = |b: usize, k: usize| rpp.add(g.pad + 8 * b - 8 * k);
+    let rowp: Vec<*mut f32> = rows.iter_mut().map(|o| o.as_mut_ptr()).collect();
+    let out = |d: usize, b: usize| rowp[d].add(8 * b);
+    for b in 0..nxb {
+        for k in (0..nkb).step_by(2) {
+            if b < k {
+                continue;
             }
-        }
-        for (i, a) in acc.iter().enumerate() {
-            _mm256_storeu_ps(rows[i].as_mut_ptr().add(x), *a);
+            if b + 1 < nxb && k + 1 < nkb {
+                let (l0, l1, r0) = (lb(b), lb(b + 1), rb(b, k));
+                for half in [0, DB / 2] {
+                    let mut a0 = [_mm256_setzero_ps(); DB / 2];
+                    let mut a1 = [_mm256_setzero_ps(); DB / 2];
+                    for ci in 0..g.c {
+                        let (v0, v1) = (
+                            _mm256_loadu_ps(l0.add(ci * 8)),
+                            _mm256_loadu_ps(l1.add(ci * 8)),
+                        );
+                        let r = r0.add(ci * g.stride).sub(half);
+                        for i in 0..DB / 2 {
+                            let rv = _mm256_loadu_ps(r.sub(i));
+                            a0[i] = _mm256_fmadd_ps(v0, rv, a0[i]);
+                            a1[i] = _mm256_fmadd_ps(v1, rv, a1[i]);
+                        }
+                    }
+                    for i in 0..DB / 2 {
+                        _mm256_storeu_ps(out(8 * k + half + i, b), a0[i]);
+                        _mm256_storeu_ps(out(8 * k + DB + half + i, b + 1), a1[i]);
+                    }
+                }
+            } else {
+                // a tile without a partner (the last pixel block, an odd last disparity block)
+                let outs: [*mut f32; DB] = std::array::from_fn(|i| out(8 * k + i, b));
+                tile_avx2(g.c, g.stride, lb(b), rb(b, k), outs);
+            }
         }
     }
     w8
+}
+
+/// One tile of 8 pixels × [`DB`] disparities ([`tiles_avx2`]): per channel one left load feeds
+/// DB FMAs. `l`: the tile's left block; `r`: its right row at disparity 8k; `outs[i]`: the
+/// pixels of disparity 8k + i.
+///
+/// # Safety
+/// AVX2+FMA present; the pointers as [`tiles_avx2`] makes them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tile_avx2(c: usize, stride: usize, l: *const f32, r: *const f32, outs: [*mut f32; DB]) {
+    use std::arch::x86_64::*;
+    let mut acc = [_mm256_setzero_ps(); DB];
+    for ci in 0..c {
+        let lv = _mm256_loadu_ps(l.add(ci * 8));
+        let rb = r.add(ci * stride);
+        for (i, a) in acc.iter_mut().enumerate() {
+            *a = _mm256_fmadd_ps(lv, _mm256_loadu_ps(rb.sub(i)), *a);
+        }
+    }
+    for (o, a) in outs.into_iter().zip(acc) {
+        _mm256_storeu_ps(o, a);
+    }
 }
