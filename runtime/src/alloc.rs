@@ -91,6 +91,37 @@ pub(crate) fn zeroed_f32(n: usize) -> Vec<f32> {
     v
 }
 
+/// A zeroed buffer of f32 whose first element is on a 64-byte boundary (a cache line), for
+/// scratch that vector loads read at fixed offsets: a 32-byte load that crosses a line costs
+/// two. (`Vec`'s allocation is only as aligned as `f32` asks: 16 bytes from glibc.)
+pub(crate) struct Aligned {
+    buf: Vec<f32>,
+    off: usize,
+    len: usize,
+}
+
+impl Aligned {
+    /// `len` zeros ([`zeroed_f32`] underneath: large blocks on huge pages).
+    pub(crate) fn zeroed(len: usize) -> Aligned {
+        let buf = zeroed_f32(len + 15);
+        let off = buf.as_ptr().align_offset(64).min(15);
+        Aligned { buf, off, len }
+    }
+}
+
+impl std::ops::Deref for Aligned {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.buf[self.off..self.off + self.len]
+    }
+}
+
+impl std::ops::DerefMut for Aligned {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.buf[self.off..self.off + self.len]
+    }
+}
+
 /// Mark the whole huge pages inside `[p, p + size)`. Errors (an old kernel, THP compiled out)
 /// are ignored: the block is then simply on small pages. No allocation happens here.
 #[inline]
@@ -109,4 +140,23 @@ fn advise(p: *mut u8, size: usize) {
     }
     #[cfg(not(target_os = "linux"))]
     let _ = (p, size);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Aligned;
+
+    #[test]
+    fn aligned_buffers_start_on_a_cache_line_and_hold_zeros() {
+        for len in [0, 1, 15, 16, 17, 1000, (4 << 20) / 4 + 3] {
+            let mut a = Aligned::zeroed(len);
+            assert_eq!(a.len(), len);
+            assert!(a.iter().all(|&v| v == 0.0));
+            assert_eq!(a.as_ptr() as usize % 64, 0, "len {len}");
+            if len > 0 {
+                a[len - 1] = 1.0;
+                assert_eq!(a[len - 1], 1.0);
+            }
+        }
+    }
 }

@@ -11,7 +11,9 @@
 //! blocks of 16 pixels, so that the weights stream through the caches in the order the
 //! filter reads them. In `wts` the k² rows of one image row are H·W apart, a multiple of
 //! 4 KiB at the networks' sizes: they shared a few sets of every cache level, and an 8-way
-//! L2 (512 KiB on Zen) evicted them on each row.
+//! L2 (512 KiB on Zen) evicted them on each row. The weights and the padded scratch start on
+//! a cache line, so that no weight load and fewer tap loads cross one (glibc's 16-byte
+//! alignment split every other weight load: DFN 5-D −9%, SABF −3% on a Zen 3 VM).
 //! **SIMD.** 8 pixels per vector; one weight load feeds the FMAs of all planes of the group.
 //! If the padding would be larger than the image (huge dilations) a direct scalar path with
 //! bounds checks runs instead.
@@ -35,7 +37,7 @@ const PREFETCH_ROWS: usize = 4;
 struct Weights {
     taps: usize,
     w: usize,
-    data: Vec<f32>,
+    data: crate::alloc::Aligned,
 }
 
 impl Weights {
@@ -93,7 +95,7 @@ impl LocalFilter<'_> {
             threads,
             out,
             GROUP * hw,
-            || vec![0.0f32; GROUP * hs * ws],
+            || crate::alloc::Aligned::zeroed(GROUP * hs * ws),
             |padded, i, o| {
                 let planes = o.len() / hw;
                 let xin = &x[i * GROUP * hw..i * GROUP * hw + planes * hw];
@@ -106,12 +108,12 @@ impl LocalFilter<'_> {
     /// Parallel over image rows (each row's weights are one run of the result).
     fn weights(&self, threads: Threads) -> Weights {
         let (taps, h, w) = (self.k * self.k, self.h, self.w);
-        let mut data = vec![0.0f32; taps * h * w];
+        let mut data = crate::alloc::Aligned::zeroed(taps * h * w);
         let (b, w16) = (Weights::BLOCK, w / Weights::BLOCK * Weights::BLOCK);
         let at = |j, x| Weights::in_row(taps, w, j, x);
         pool::for_each_chunk(
             threads,
-            &mut data,
+            &mut data[..],
             taps * w,
             || (),
             |_, y, dst| {
@@ -331,7 +333,7 @@ mod tests {
             let wb = Weights {
                 taps,
                 w,
-                data: Vec::new(),
+                data: crate::alloc::Aligned::zeroed(0),
             };
             let mut seen = vec![false; taps * h * w];
             for y in 0..h {
