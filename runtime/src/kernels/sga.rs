@@ -351,12 +351,16 @@ fn combine_row(
 mod avx2 {
     use super::super::transpose::{t8x8_half, t8x8_load};
     use super::keep_max;
+    use crate::alloc::Aligned;
     use std::arch::x86_64::*;
 
     /// Per-thread buffers. "Blocked" rows are [⌈W/8⌉][D][8] (8 pixels of a row per vector,
     /// the D vectors of a block contiguous); band buffers are [⌈W/8⌉][P][8][8] (8 rows of a
     /// column per vector, a block's 8 columns of each of P planes consecutive, see
     /// [`band_at`]). Padding lanes (x ≥ W or y ≥ H) hold finite values that are never stored.
+    /// Every buffer starts on a cache line ([`Aligned`]): their vectors are 32 bytes at
+    /// multiples of 8 floats, and from glibc's 16-byte boundary every other one crossed a line
+    /// (GANet-deep's shape, 2 threads, 5 alternating rounds: 39.3–47.5 → 38.3–42.0 ms).
     pub(super) struct Bufs {
         d: usize,
         h: usize,
@@ -365,48 +369,48 @@ mod avx2 {
         /// the `down` scan, blocked rows, which sweep 2 turns into max(up, down): the whole
         /// slice (H rows) when `stored` ([`Plan::Stored`](super::Plan)), else the current
         /// band's 8 rows, recomputed from `ckpt`
-        vert: Vec<f32>,
+        vert: Aligned,
         stored: bool,
         /// when not `stored`: the down rows 7, 15, … (the last of every band but the last),
         /// and the max over D per pixel of each ([⌈W/8⌉][8] each: the recurrence needs the
         /// previous row's, which [`vrow`] keeps in `row.mrow`)
-        ckpt: Vec<f32>,
-        ckpt_max: Vec<f32>,
+        ckpt: Aligned,
+        ckpt_max: Aligned,
         /// when not `stored`: the up scan's `row.mrow`, put aside while sweep 2 recomputes a
         /// band's down rows, and the band's rows of `x`, packed as [`vrow`] packs them
-        up_max: Vec<f32>,
-        xpack: Vec<f32>,
+        up_max: Aligned,
+        xpack: Aligned,
         /// the `up` scan (and, when not `stored`, sweep 1's rows between the kept ones), the
         /// current and the previous blocked row
-        rows: Vec<f32>,
+        rows: Aligned,
         row: RowBufs,
         /// band input, left scan (band layout blocked by 8 columns, [⌈W/8⌉][D][8][8]: the
         /// combine reads a block's 8 columns of a plane as one run) and the right scan's last
         /// 16 columns (two blocks in the same layout)
-        xh: Vec<f32>,
-        lh: Vec<f32>,
-        ring: Vec<f32>,
+        xh: Aligned,
+        lh: Aligned,
+        ring: Aligned,
         /// the band's right / left weights, band layout of 5 planes
-        wr: Vec<f32>,
-        wl: Vec<f32>,
+        wr: Aligned,
+        wl: Aligned,
         /// a row of zeros standing in for the rows below the image in a partial band
-        zero: Vec<f32>,
+        zero: Aligned,
     }
 
     /// The buffers of one vertical-scan row.
     struct RowBufs {
         /// packed input row (blocked)
-        xb: Vec<f32>,
+        xb: Aligned,
         /// max over D of the previous row, per pixel ([⌈W/8⌉][8])
-        mrow: Vec<f32>,
+        mrow: Aligned,
         /// the last, partial block of the 5 weight rows of a vertical scan, zero-padded ([5][8])
-        wtail: Vec<f32>,
+        wtail: Aligned,
     }
 
     impl Bufs {
         pub(super) fn new(d: usize, h: usize, w: usize, stored: bool) -> Self {
             let wb = w.div_ceil(8);
-            let z = |n: usize| vec![0.0f32; n];
+            let z = Aligned::zeroed;
             let row = wb * d * 8;
             Bufs {
                 d,
