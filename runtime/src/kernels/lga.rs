@@ -15,7 +15,10 @@
 //! **SIMD.** 8 neighbouring pixels per vector; [`DGROUP`] disparities of two rows are computed
 //! together ([`pair_chunks_avx2`]): each input vector feeds both rows and each filter vector
 //! the whole group, so the kernel is bound by the multiplies rather than the loads; its input
-//! rows are prefetched two chunks ahead ([`PREFETCH_AHEAD`]). Rows and disparities at the
+//! rows are prefetched two chunks ahead ([`PREFETCH_AHEAD`]). The input rows that only one of
+//! the two rows reads (the first and the last of each od) ran at a third of the others' rate
+//! (`perf`: a third of the kernel's samples for a fifth of its work); the last of one od and
+//! the first of the next now run as one step ([`two_rows`]). Rows and disparities at the
 //! volume's edges (whose taps read the centre value) run one row at a time ([`chunks_avx2`]).
 //! The r pixels at each end of a row, whose horizontal taps leave the image, run 8 pixels at
 //! a time with those taps blended to the centre value ([`edge_chunk_avx2`]: one-by-one on the
@@ -611,18 +614,29 @@ unsafe fn pair_chunks_avx2<const S: usize>(
             }
         }
         let mut acc = [[_mm256_setzero_ps(); DGROUP]; 2];
+        // input row k (k = 0..=S) of od is y − r + k: dy = k for row y (k < S), k − 1 for
+        // y + 1
+        let xrow = |od: usize| xp.add((d0 + od - 1) * hw + (y - r) * w + xi - r);
+        let f0 = |od: usize| fp0.add(od * S * S * TAP_STRIDE + xi - x0);
+        let f1 = |od: usize| fp1.add(od * S * S * TAP_STRIDE + xi - x0);
+        input_row::<S, true, false>(&mut acc, xrow(0), hw, f0(0), f0(0));
         for od in 0..3 {
-            // input row k (k = 0..=S) is y − r + k: dy = k for row y (k < S), k − 1 for y + 1
-            let xrow = xp.add((d0 + od - 1) * hw + (y - r) * w + xi - r);
-            let f0 = fp0.add(od * S * S * TAP_STRIDE + xi - x0);
-            let f1 = fp1.add(od * S * S * TAP_STRIDE + xi - x0);
-            input_row::<S, true, false>(&mut acc, xrow, hw, f0, f0);
+            let (xr, fa0, fa1) = (xrow(od), f0(od), f1(od));
             for k in 1..S {
-                let (fa, fb) = (f0.add(k * S * TAP_STRIDE), f1.add((k - 1) * S * TAP_STRIDE));
-                input_row::<S, true, true>(&mut acc, xrow.add(k * w), hw, fa, fb);
+                let (fa, fb) = (
+                    fa0.add(k * S * TAP_STRIDE),
+                    fa1.add((k - 1) * S * TAP_STRIDE),
+                );
+                input_row::<S, true, true>(&mut acc, xr.add(k * w), hw, fa, fb);
             }
-            let fb = f1.add((S - 1) * S * TAP_STRIDE);
-            input_row::<S, false, true>(&mut acc, xrow.add(S * w), hw, fb, fb);
+            let fb = fa1.add((S - 1) * S * TAP_STRIDE);
+            if od < 2 {
+                // row y + 1's last tap row of od with row y's first of od + 1: each row's
+                // accumulators still see their taps in order
+                two_rows::<S>(&mut acc, xr.add(S * w), xrow(od + 1), hw, fb, f0(od + 1));
+            } else {
+                input_row::<S, false, true>(&mut acc, xr.add(S * w), hw, fb, fb);
+            }
         }
         for i in 0..DGROUP {
             _mm256_storeu_ps(outs0[i].as_mut_ptr().add(xi - x0), acc[0][i]);
@@ -671,6 +685,33 @@ unsafe fn input_row<const S: usize, const R0: bool, const R1: bool>(
             if R1 {
                 acc[1][i] = _mm256_add_ps(acc[1][i], _mm256_mul_ps(v, fv1));
             }
+        }
+    }
+}
+
+/// Two half rows of [`input_row`] at once: row y + 1's taps `f1` over the input row `xa` and
+/// row y's taps `f0` over the input row `xb` (of other planes).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn two_rows<const S: usize>(
+    acc: &mut [[std::arch::x86_64::__m256; DGROUP]; 2],
+    xa: *const f32,
+    xb: *const f32,
+    hw: usize,
+    f1: *const f32,
+    f0: *const f32,
+) {
+    use std::arch::x86_64::*;
+    for dx in 0..S {
+        let fv1 = _mm256_loadu_ps(f1.add(dx * TAP_STRIDE));
+        let fv0 = _mm256_loadu_ps(f0.add(dx * TAP_STRIDE));
+        #[allow(clippy::needless_range_loop)]
+        for i in 0..DGROUP {
+            let v = _mm256_loadu_ps(xa.add(i * hw + dx));
+            acc[1][i] = _mm256_add_ps(acc[1][i], _mm256_mul_ps(v, fv1));
+            let u = _mm256_loadu_ps(xb.add(i * hw + dx));
+            acc[0][i] = _mm256_add_ps(acc[0][i], _mm256_mul_ps(u, fv0));
         }
     }
 }
