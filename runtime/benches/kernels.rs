@@ -59,6 +59,28 @@ fn views(v: &[Option<Input>]) -> Vec<Option<TensorView<'_>>> {
     v.iter().map(|i| i.as_ref().map(|i| i.view())).collect()
 }
 
+/// A copy of `data` starting on a 64-byte boundary: (buffer, offset of the copy).
+fn aligned_copy(data: &[f32]) -> (Vec<f32>, usize) {
+    let mut buf = vec![0.0f32; data.len() + 16];
+    let off = buf.as_ptr().align_offset(64);
+    buf[off..off + data.len()].copy_from_slice(data);
+    (buf, off)
+}
+
+/// Views of `v` over its aligned copies `al` (see [`aligned_copy`]).
+fn aligned_views<'a>(
+    v: &'a [Option<Input>],
+    al: &'a [Option<(Vec<f32>, usize)>],
+) -> Vec<Option<TensorView<'a>>> {
+    v.iter()
+        .zip(al)
+        .map(|(i, a)| {
+            let (i, (buf, off)) = i.as_ref().zip(a.as_ref())?;
+            Some(TensorView::new(&i.0, &buf[*off..*off + i.1.len()]))
+        })
+        .collect()
+}
+
 fn out_len(op: &DafOp, v: &[Option<TensorView>]) -> usize {
     let shapes: Vec<Option<&[usize]>> = v.iter().map(|t| t.map(|t| t.shape)).collect();
     op.infer_shape(&shapes).unwrap().iter().product()
@@ -348,8 +370,13 @@ fn main() {
         .configure_from_args();
     let all = benches(full_size);
     for b in &all {
-        let (fv, sv) = (views(&b.full), views(&b.small));
-        // The output on a 64-byte boundary, as onnxruntime and dafc's tract adapter allocate it.
+        // Inputs and output on 64-byte boundaries, as onnxruntime and dafc's tract adapter
+        // allocate tensors (a `Vec`'s data is 16 bytes off one with glibc, and the kernels'
+        // timings depend on it: LGA ×2 took 163–227 ms on such inputs, 139–147 aligned).
+        let al: Vec<Option<(Vec<f32>, usize)>> = (b.full.iter())
+            .map(|i| i.as_ref().map(|i| aligned_copy(&i.1)))
+            .collect();
+        let (fv, sv) = (aligned_views(&b.full, &al), views(&b.small));
         let n = out_len(&b.op, &fv);
         let mut buf = vec![0.0f32; n + 16];
         let off = buf.as_ptr().align_offset(64);
