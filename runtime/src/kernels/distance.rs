@@ -62,7 +62,9 @@ fn sq_distance(g: &[f32], f: usize, h: usize, w: usize, oy: isize, ox: isize, s:
 /// row y: `s[j·W + x]` for tap j, each summed over f in order exactly as [`tap_sq_distance`].
 /// The taps are the inner loop, so each channel's rows y + oy are read once for all k² taps
 /// while they are in L1 (tap by tap over whole planes, every row of the F channels, H·W
-/// apart, went through the caches k²·2 times).
+/// apart, went through the caches k²·2 times), four channels per pass over the k² rows of
+/// `s` (SABF with a 64-channel embedding on 64 planes at 64×128, one thread: 3.52–3.57 →
+/// 2.89–3.00 ms).
 pub(crate) fn window_sq_distances(
     g: &[f32],
     f: usize,
@@ -109,12 +111,73 @@ fn window(
     let hw = h * w;
     let s = &mut s[..k * k * w];
     s.fill(0.0);
-    for fi in 0..f {
+    // four channels per pass over the k² rows: each sum is still taken in f order, and the
+    // rows of `s` are loaded and stored a quarter as often
+    let mut fi = 0;
+    while fi + 4 <= f {
+        let planes: [&[f32]; 4] = std::array::from_fn(|q| &g[(fi + q) * hw..(fi + q + 1) * hw]);
+        for (j, row) in s.chunks_exact_mut(w).enumerate() {
+            let (oy, ox) = tap_offset(j, k, dil);
+            add_sq_differences4(row, planes, h, w, y, oy, ox);
+        }
+        fi += 4;
+    }
+    for fi in fi..f {
         let plane = &g[fi * hw..fi * hw + hw];
         for (j, row) in s.chunks_exact_mut(w).enumerate() {
             let (oy, ox) = tap_offset(j, k, dil);
             add_sq_differences(row, plane, h, w, y, oy, ox);
         }
+    }
+}
+
+/// [`add_sq_differences`] of four channels in order, each element's four terms added one
+/// after the other.
+#[inline(always)]
+fn add_sq_differences4(
+    row: &mut [f32],
+    planes: [&[f32]; 4],
+    h: usize,
+    w: usize,
+    y: usize,
+    oy: isize,
+    ox: isize,
+) {
+    let xa = (-ox).clamp(0, w as isize) as usize;
+    let xb = (w as isize - ox).clamp(xa as isize, w as isize) as usize;
+    let row = &mut row[..w];
+    let c: [&[f32]; 4] = planes.map(|p| &p[y * w..y * w + w]);
+    let yy = y as isize + oy;
+    // outside the image the tap is 0
+    let outside = |row: &mut [f32], range: std::ops::Range<usize>| {
+        for x in range {
+            let mut r = row[x];
+            for cq in &c {
+                r += (0.0 - cq[x]) * (0.0 - cq[x]);
+            }
+            row[x] = r;
+        }
+    };
+    if yy >= 0 && (yy as usize) < h {
+        let t: [&[f32]; 4] = planes.map(|p| &p[yy as usize * w..yy as usize * w + w]);
+        outside(row, 0..xa);
+        if xa < xb {
+            // xa + ox ≥ 0 and xb + ox ≤ w by the clamps above.
+            let (ta, tb) = ((xa as isize + ox) as usize, (xb as isize + ox) as usize);
+            let ts: [&[f32]; 4] = t.map(|t| &t[ta..tb]);
+            let cs: [&[f32]; 4] = c.map(|c| &c[xa..xb]);
+            for (i, r) in row[xa..xb].iter_mut().enumerate() {
+                let mut v = *r;
+                for q in 0..4 {
+                    let d = ts[q][i] - cs[q][i];
+                    v += d * d;
+                }
+                *r = v;
+            }
+        }
+        outside(row, xb..w);
+    } else {
+        outside(row, 0..w);
     }
 }
 
