@@ -132,12 +132,15 @@ fn pass(
                         // SAFETY: item (ni, band) is the only one writing rows y0..y1 of volume
                         // ni; the windows are row segments of distinct disparity planes or rows
                         // (disjoint) and are dropped before the next ones are made.
-                        let row_outs = |y: usize| -> Vec<&mut [f32]> {
-                            (d0..d0 + dg)
-                                .map(|dd| unsafe {
-                                    shared.slice(ni * vol + dd * hw + y * w + x0, x1 - x0)
-                                })
-                                .collect()
+                        // (an array, not a Vec: one allocation per row segment and group was
+                        // 4% of a run)
+                        let row_outs = |y: usize| -> [&mut [f32]; DGROUP] {
+                            std::array::from_fn(|i| match i < dg {
+                                true => unsafe {
+                                    shared.slice(ni * vol + (d0 + i) * hw + y * w + x0, x1 - x0)
+                                },
+                                false => &mut [],
+                            })
                         };
                         if y + 1 < y1 && avx && pair_fits(&g, d0, dg, y) {
                             let (mut o0, mut o1) = (row_outs(y), row_outs(y + 1));
@@ -148,11 +151,12 @@ fn pass(
                                 d0,
                                 y,
                                 x0,
-                                [&mut o0, &mut o1],
+                                [&mut o0[..dg], &mut o1[..dg]],
                             );
                             y += 2;
                         } else {
-                            row_segment(&g, xs, &fr(y), d0, y, x0, &mut row_outs(y), avx);
+                            let mut o = row_outs(y);
+                            row_segment(&g, xs, &fr(y), d0, y, x0, &mut o[..dg], avx);
                             y += 1;
                         }
                     }
