@@ -3,7 +3,8 @@
 //! **Threads.** Work items are (n, image row); an item writes that row of every disparity plane.
 //! **Memory.** The item copies its right-image row, for all channels, into a scratch row with
 //! `min(D, W)` zeros in front, so `R[c, y, x−d]` is an unconditional load for every d < W, and
-//! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8]): a block's channel
+//! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8], each block a line
+//! longer): a block's channel
 //! sum then reads one contiguous run of the left row, where in `L` its channels are H·W apart
 //! (a multiple of 4 KiB on the networks' sizes: all in the same few L1 sets, and on as many
 //! pages as channels). Those copies wait on memory (the C rows, H·W apart, share the same few
@@ -33,12 +34,16 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
     let de = dmax.min(w); // disparities with any x ≥ d
     let pad = de;
     let stride = pad + w;
+    // floats from one left block to the next: a cache line more than its C·8, so that the
+    // blocks (4 KiB apart at C = 128) do not all fall into one L1 set as the copy writes them
+    // (one thread, interleaved calls: medians −3 to −5%)
+    let lblock = c * 8 + 16;
     let shared = SharedOut::new(out);
     let avx = simd::avx2_fma();
     pool::for_each_index(
         threads,
         n * h,
-        || (vec![0.0f32; c * stride], vec![0.0f32; c * (w / 8 * 8)]),
+        || (vec![0.0f32; c * stride], vec![0.0f32; w / 8 * lblock]),
         |(rp, lp), item| {
             let (ni, y) = (item / h, item % h);
             for ci in 0..c {
@@ -52,7 +57,7 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                 // (only the AVX2 kernel reads the blocks; the scalar path reads `l` itself)
                 let blocked = if avx { w / 8 * 8 } else { 0 };
                 for (xb, l8) in l[src..src + blocked].chunks_exact(8).enumerate() {
-                    lp[(xb * c + ci) * 8..][..8].copy_from_slice(l8);
+                    lp[xb * lblock + ci * 8..][..8].copy_from_slice(l8);
                 }
             }
             let lrow = &l[ni * c * hw + y * w..];
@@ -65,6 +70,7 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                 hw,
                 pad,
                 stride,
+                lblock,
             };
             // every disparity row of image row y (distinct planes)
             let mut rows: Vec<&mut [f32]> = (0..de).map(row).collect();
@@ -94,6 +100,8 @@ struct Geom {
     hw: usize,
     pad: usize,
     stride: usize,
+    /// floats between the left blocks
+    lblock: usize,
 }
 
 /// Pixels `x0..` of the disparities `d0 .. d0 + rows.len()` of one row, one by one:
@@ -128,11 +136,12 @@ unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) 
     let w8 = g.w / 8 * 8;
     let (nxb, nkb) = (w8 / 8, rows.len() / DB);
     assert!(rows.len().is_multiple_of(DB) && rows.iter().all(|o| o.len() == g.w));
-    assert!(lp.len() >= g.c * w8 && rp.len() >= g.c * g.stride && rows.len() <= g.pad);
+    assert!(lp.len() >= w8 / 8 * g.lblock && g.lblock >= g.c * 8);
+    assert!(rp.len() >= g.c * g.stride && rows.len() <= g.pad);
     // Right index pad + 8(b − k) − i + lane with b ≥ k, i < DB ≤ pad: ≥ 1, and ≤ pad + w8 − 1.
     let (lpp, rpp) = (lp.as_ptr(), rp.as_ptr());
     // left block b, channel ci; right row ci from pixel 8(b − k)
-    let lb = |b: usize| lpp.add(b * g.c * 8);
+    let lb = |b: usize| lpp.add(b * g.lblock);
     let rb = |b: usize, k: usize| rpp.add(g.pad + 8 * b - 8 * k);
     let rowp: Vec<*mut f32> = rows.iter_mut().map(|o| o.as_mut_ptr()).collect();
     let out = |d: usize, b: usize| rowp[d].add(8 * b);
