@@ -3,11 +3,10 @@
 //! **Threads.** Work items are (n, image row); an item writes that row of every disparity plane.
 //! **Memory.** The item copies its right-image row, for all channels, into a scratch row with
 //! `min(D, W)` zeros in front, so `R[c, y, x−d]` is an unconditional load for every d < W, and
-//! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8], each block a line
-//! longer): a block's channel
-//! sum then reads one contiguous run of the left row, where in `L` its channels are H·W apart
-//! (a multiple of 4 KiB on the networks' sizes: all in the same few L1 sets, and on as many
-//! pages as channels). Those copies wait on memory (the C rows, H·W apart, share the same few
+//! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8], each block a cache
+//! line longer): a block's channel sum then reads one contiguous run of the left row, where in
+//! `L` its channels are H·W apart (a multiple of 4 KiB on the networks' sizes: all in the same
+//! few L1 sets, and on as many pages as channels). Those copies wait on memory (the C rows, H·W apart, share the same few
 //! cache sets, so the prefetchers cannot run ahead): each channel's copy asks for the rows of
 //! the channel [`AHEAD`] further on.
 //! **SIMD.** Tiles of 8 pixels × 8 disparities, two at a time along a diagonal, where their
