@@ -18,9 +18,10 @@
 //! memory use stays as it was. Elsewhere, or with THP off (`=never`), it is the system
 //! allocator.
 //!
-//! The kernels' own large per-call scratch is marked whatever the global allocator
-//! (`zeroed_f32`): LGA's ping-pong volume (117 MB at GANet's size), whose first-touch page
-//! faults were ~6% of a run, 256 → 241 ms for LGA ×2 on [1,193,288,528] (2 threads).
+//! The kernels' own large scratch is marked whatever the global allocator (`zeroed_f32`):
+//! LGA's ping-pong volume (117 MB at GANet's size), whose first-touch page faults were ~6% of
+//! a run, 256 → 241 ms for LGA ×2 on [1,193,288,528] (2 threads); it is now also kept between
+//! calls (`kernels::kept`).
 //!
 //! A binary opts in with `#[global_allocator] static A: dafc_runtime::HugePageAlloc =
 //! dafc_runtime::HugePageAlloc;` (the `dafc` CLI does). Only Rust allocations go through it:
