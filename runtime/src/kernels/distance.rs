@@ -53,7 +53,7 @@ fn sq_distance(g: &[f32], f: usize, h: usize, w: usize, oy: isize, ox: isize, s:
         row.fill(0.0);
         for fi in 0..f {
             let plane = &g[fi * hw..fi * hw + hw];
-            add_sq_differences(row, plane, h, w, y, oy, ox);
+            add_sq_differences(row, [plane], h, w, y, oy, ox);
         }
     }
 }
@@ -118,7 +118,7 @@ fn window(
         let planes: [&[f32]; 4] = std::array::from_fn(|q| &g[(fi + q) * hw..(fi + q + 1) * hw]);
         for (j, row) in s.chunks_exact_mut(w).enumerate() {
             let (oy, ox) = tap_offset(j, k, dil);
-            add_sq_differences4(row, planes, h, w, y, oy, ox);
+            add_sq_differences(row, planes, h, w, y, oy, ox);
         }
         fi += 4;
     }
@@ -126,29 +126,31 @@ fn window(
         let plane = &g[fi * hw..fi * hw + hw];
         for (j, row) in s.chunks_exact_mut(w).enumerate() {
             let (oy, ox) = tap_offset(j, k, dil);
-            add_sq_differences(row, plane, h, w, y, oy, ox);
+            add_sq_differences(row, [plane], h, w, y, oy, ox);
         }
     }
 }
 
-/// [`add_sq_differences`] of four channels in order, each element's four terms added one
-/// after the other.
+/// `row[x] += (t − c)²` for row y of each of the N channel `planes` [H,W] in turn (each
+/// element's N terms added one after the other, in channel order): c the channel's value at
+/// (y, x), t at (y + oy, x + ox), 0 outside the image.
 #[inline(always)]
-fn add_sq_differences4(
+fn add_sq_differences<const N: usize>(
     row: &mut [f32],
-    planes: [&[f32]; 4],
+    planes: [&[f32]; N],
     h: usize,
     w: usize,
     y: usize,
     oy: isize,
     ox: isize,
 ) {
+    // Columns whose tap x + ox is inside: [xa, xb).
     let xa = (-ox).clamp(0, w as isize) as usize;
     let xb = (w as isize - ox).clamp(xa as isize, w as isize) as usize;
     let row = &mut row[..w];
-    let c: [&[f32]; 4] = planes.map(|p| &p[y * w..y * w + w]);
+    let c: [&[f32]; N] = planes.map(|p| &p[y * w..y * w + w]);
     let yy = y as isize + oy;
-    // outside the image the tap is 0
+    // where the tap is outside the image it is 0
     let outside = |row: &mut [f32], range: std::ops::Range<usize>| {
         for x in range {
             let mut r = row[x];
@@ -159,16 +161,15 @@ fn add_sq_differences4(
         }
     };
     if yy >= 0 && (yy as usize) < h {
-        let t: [&[f32]; 4] = planes.map(|p| &p[yy as usize * w..yy as usize * w + w]);
         outside(row, 0..xa);
         if xa < xb {
             // xa + ox ≥ 0 and xb + ox ≤ w by the clamps above.
-            let (ta, tb) = ((xa as isize + ox) as usize, (xb as isize + ox) as usize);
-            let ts: [&[f32]; 4] = t.map(|t| &t[ta..tb]);
-            let cs: [&[f32]; 4] = c.map(|c| &c[xa..xb]);
+            let ta = yy as usize * w + (xa as isize + ox) as usize;
+            let ts: [&[f32]; N] = planes.map(|p| &p[ta..ta + xb - xa]);
+            let cs: [&[f32]; N] = c.map(|c| &c[xa..xb]);
             for (i, r) in row[xa..xb].iter_mut().enumerate() {
                 let mut v = *r;
-                for q in 0..4 {
+                for q in 0..N {
                     let d = ts[q][i] - cs[q][i];
                     v += d * d;
                 }
@@ -178,45 +179,6 @@ fn add_sq_differences4(
         outside(row, xb..w);
     } else {
         outside(row, 0..w);
-    }
-}
-
-/// `row[x] += (t − c)²` for row y of one channel's `plane` [H,W]: c its value at (y, x), t at
-/// (y + oy, x + ox), 0 outside the image.
-#[inline(always)]
-fn add_sq_differences(
-    row: &mut [f32],
-    plane: &[f32],
-    h: usize,
-    w: usize,
-    y: usize,
-    oy: isize,
-    ox: isize,
-) {
-    // Columns whose tap x + ox is inside: [xa, xb).
-    let xa = (-ox).clamp(0, w as isize) as usize;
-    let xb = (w as isize - ox).clamp(xa as isize, w as isize) as usize;
-    let c = &plane[y * w..y * w + w];
-    let yy = y as isize + oy;
-    if yy >= 0 && (yy as usize) < h {
-        let t = &plane[yy as usize * w..yy as usize * w + w];
-        for x in 0..xa {
-            row[x] += (0.0 - c[x]) * (0.0 - c[x]);
-        }
-        if xa < xb {
-            // xa + ox ≥ 0 and xb + ox ≤ w by the clamps above.
-            let ts = &t[(xa as isize + ox) as usize..(xb as isize + ox) as usize];
-            for ((r, &cv), &tv) in row[xa..xb].iter_mut().zip(&c[xa..xb]).zip(ts) {
-                *r += (tv - cv) * (tv - cv);
-            }
-        }
-        for x in xb..w {
-            row[x] += (0.0 - c[x]) * (0.0 - c[x]);
-        }
-    } else {
-        for (r, &cv) in row.iter_mut().zip(c) {
-            *r += (0.0 - cv) * (0.0 - cv);
-        }
     }
 }
 
