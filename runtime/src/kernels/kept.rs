@@ -27,6 +27,10 @@ pub(crate) struct Kept {
 }
 
 /// `n` floats: the kept buffer if it is large enough, else a new one (marked for huge pages).
+/// It is left where the allocator puts it (16 bytes off a cache line with glibc): on a 2-core
+/// Zen 3 VM, with 64-byte-aligned tensors, LGA ×2 with it 64-byte aligned too took 142–202 ms
+/// against 139–147 (likely 4 KiB aliasing: at the tensors' offset modulo 4 KiB, its loads
+/// would alias the stores before them).
 pub(crate) fn take(n: usize) -> Kept {
     KEPT.take(n)
 }
