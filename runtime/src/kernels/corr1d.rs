@@ -6,9 +6,9 @@
 //! its left-image row into blocks of 8 pixels × all channels ([W/8][C][8], each block a cache
 //! line longer): a block's channel sum then reads one contiguous run of the left row, where in
 //! `L` its channels are H·W apart (a multiple of 4 KiB on the networks' sizes: all in the same
-//! few L1 sets, and on as many pages as channels). Those copies wait on memory (the C rows, H·W apart, share the same few
-//! cache sets, so the prefetchers cannot run ahead): each channel's copy asks for the rows of
-//! the channel [`AHEAD`] further on.
+//! few L1 sets, and on as many pages as channels). Those copies wait on memory (the C rows,
+//! H·W apart, share the same few cache sets, so the prefetchers cannot run ahead): each
+//! channel's copy asks for the rows of the channel [`AHEAD`] further on.
 //! **SIMD.** Tiles of 8 pixels × 8 disparities, two at a time along a diagonal, where their
 //! right-image vectors coincide ([`tiles_avx2`]): 0.75 loads per FMA. The channel sum runs in
 //! order (FMA). Planes d ≥ W and the triangle x < d are written as zeros.
