@@ -37,6 +37,15 @@ pub(crate) fn take(n: usize) -> Kept {
 
 impl Slot {
     fn take(&'static self, n: usize) -> Kept {
+        if n == 0 {
+            // nothing to lend (LGA with one pass): the kept buffer stays for a caller that
+            // needs it, possibly running at the same time
+            return Kept {
+                buf: Vec::new(),
+                n,
+                home: self,
+            };
+        }
         let kept = std::mem::take(&mut *self.0.lock().unwrap_or_else(|e| e.into_inner()));
         let buf = if kept.len() >= n {
             kept
@@ -104,6 +113,11 @@ mod tests {
         assert_ne!(e.as_ptr(), q);
         drop(d);
         drop(e);
+        assert_eq!(SLOT.0.lock().unwrap().len(), 2000);
+        // an empty loan leaves the kept buffer in its slot meanwhile
+        let z = SLOT.take(0);
+        assert_eq!((z.len(), SLOT.0.lock().unwrap().len()), (0, 2000));
+        drop(z);
         assert_eq!(SLOT.0.lock().unwrap().len(), 2000);
     }
 }
