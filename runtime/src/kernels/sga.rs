@@ -15,11 +15,14 @@
 //! Per (n, c) slice ([D,H,W]) and thread, in two sweeps; `out` is written once, by the
 //! final combine:
 //! 1. `down` (rows top → bottom: the first read of `x` goes up the addresses, which the
-//!    hardware prefetchers follow better), vectorised over W: each input row `x[:, y, :]` is
-//!    packed into a blocked row [⌈W/8⌉][D][8] (its D rows are H·W apart in `x`, which maps
-//!    them onto a few cache sets, so they are prefetched only a few planes ahead; packed, a
-//!    block's D vectors are contiguous); the recurrence runs from the previous blocked row to
-//!    the current one, and the rows stay in a per-thread blocked copy of the slice;
+//!    hardware prefetchers follow better), vectorised over W: the input rows `x[:, y, :]` are
+//!    packed into blocked rows [⌈W/8⌉][D][8] (a block's D vectors contiguous), 8 rows at a
+//!    time and plane by plane: a plane's 8 rows are one run of `x`, where a row's D planes,
+//!    H·W apart, are D short runs that the hardware prefetchers do not follow and that a
+//!    power-of-two H·W maps onto a few cache sets; while a band's rows are computed the next
+//!    band is prefetched into L2 (what L2 cannot hold goes on to the L3, not back to DRAM).
+//!    The recurrence runs from the previous blocked row to the current one, and the rows stay
+//!    in a per-thread blocked copy of the slice;
 //! 2. bottom → top in bands of 8 rows: the band's `up` rows (as `down`, in two alternating
 //!    blocked rows), each result merged into its `down` row as it is made, the combine's
 //!    first step (`max(up, down)`, in place); then the band is turned into band layout (8
@@ -377,8 +380,10 @@ mod avx2 {
         ckpt: Aligned,
         ckpt_max: Aligned,
         /// when not `stored`: the up scan's `row.mrow`, put aside while sweep 2 recomputes a
-        /// band's down rows, and the band's rows of `x`, packed as [`vrow`] packs them
+        /// band's down rows
         up_max: Aligned,
+        /// a band's rows of `x`, packed by [`pack_band`]: sweep 1's, and when not `stored`
+        /// also sweep 2's
         xpack: Aligned,
         /// the `up` scan (and, when not `stored`, sweep 1's rows between the kept ones), the
         /// current and the previous blocked row
@@ -422,7 +427,7 @@ mod avx2 {
                 ckpt: z(if stored { 0 } else { (h - 1) / 8 * row }),
                 ckpt_max: z(if stored { 0 } else { (h - 1) / 8 * wb * 8 }),
                 up_max: z(wb * 8),
-                xpack: z(if stored { 0 } else { 8 * row }),
+                xpack: z(8 * row),
                 rows: z(2 * wb * d * 8),
                 row: RowBufs {
                     xb: z(wb * d * 8),
@@ -682,8 +687,8 @@ mod avx2 {
     /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
     /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of
     /// the next row of the scan. With `merge` (the up scan), that blocked down row becomes
-    /// max(cur, down), the combine's first step. With `packed` = (buffer, done), the row is
-    /// packed into that buffer instead, or, if `done`, already is.
+    /// max(cur, down), the combine's first step. With `packed`, the row is already packed
+    /// there (by [`pack_band`]) and `x` is not read.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
@@ -700,32 +705,33 @@ mod avx2 {
         cur: &mut [f32],
         next: Option<isize>,
         merge: Option<&mut [f32]>,
-        packed: Option<(&mut [f32], bool)>,
+        packed: Option<&[f32]>,
     ) {
         assert!(merge.as_ref().is_none_or(|u| u.len() >= wb * d * 8));
         let merge = merge.map(|u| u.as_mut_ptr());
         assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
         assert!(cur.len() >= wb * d * 8 && prev.is_none_or(|p| p.len() >= wb * d * 8));
         let w8 = w / 8 * 8;
-        let (xb, pack) = match packed {
-            Some((buf, done)) => {
-                assert!(buf.len() >= wb * d * 8);
-                (buf.as_mut_ptr(), !done)
+        let xb = match packed {
+            Some(row) => {
+                assert!(row.len() >= wb * d * 8);
+                row.as_ptr()
             }
-            None => (r.xb.as_mut_ptr(), true),
+            None => {
+                let xb = r.xb.as_mut_ptr();
+                for dd in 0..d {
+                    let src = x.as_ptr().add(dd * hw + y * w);
+                    prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
+                    for k in 0..w / 8 {
+                        _mm256_storeu_ps(xb.add((k * d + dd) * 8), _mm256_loadu_ps(src.add(8 * k)));
+                    }
+                    for l in 0..w - w8 {
+                        *xb.add(((wb - 1) * d + dd) * 8 + l) = *src.add(w8 + l);
+                    }
+                }
+                xb.cast_const()
+            }
         };
-        // (a range, not a filtered iterator: this loop streams `x` and is the one to keep tight)
-        let planes = if pack { d } else { 0 };
-        for dd in 0..planes {
-            let src = x.as_ptr().add(dd * hw + y * w);
-            prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
-            for k in 0..w / 8 {
-                _mm256_storeu_ps(xb.add((k * d + dd) * 8), _mm256_loadu_ps(src.add(8 * k)));
-            }
-            for l in 0..w - w8 {
-                *xb.add(((wb - 1) * d + dd) * 8 + l) = *src.add(w8 + l);
-            }
-        }
         // The weights of a block straight from `g`; those of a partial last block (padding
         // lanes zero) from `r.wtail`.
         let wrow = |j: usize| g.as_ptr().add(j * hw + y * w);
@@ -767,6 +773,56 @@ mod avx2 {
                 }
             };
             _mm256_storeu_ps(mp.add(8 * k), m);
+        }
+    }
+
+    /// Rows y0 .. y0 + nr of `x` ([D,H,W]) packed into `dst` as nr blocked rows (as [`vrow`]
+    /// packs one), plane by plane: a plane's nr rows are one run of `x`, which the hardware
+    /// prefetchers follow, where a row's D planes, H·W apart, are D short streams.
+    #[inline(always)]
+    unsafe fn pack_band(
+        x: &[f32],
+        (d, w, wb): (usize, usize, usize),
+        hw: usize,
+        y0: usize,
+        nr: usize,
+        dst: &mut [f32],
+    ) {
+        let row = wb * d * 8;
+        assert!(x.len() >= d * hw && (y0 + nr) * w <= hw && dst.len() >= nr * row);
+        let (w8, xp, dp) = (w / 8 * 8, x.as_ptr(), dst.as_mut_ptr());
+        for dd in 0..d {
+            let src = xp.add(dd * hw + y0 * w);
+            for i in 0..nr {
+                let (s, o) = (src.add(i * w), dp.add(i * row + dd * 8));
+                for k in 0..w / 8 {
+                    _mm256_storeu_ps(o.add(k * d * 8), _mm256_loadu_ps(s.add(8 * k)));
+                }
+                for l in 0..w - w8 {
+                    *o.add((wb - 1) * d * 8 + l) = *s.add(w8 + l);
+                }
+            }
+        }
+    }
+
+    /// Start fetching rows y0 .. y0 + nr of the planes `planes` of `x` ([D,H,W]) into L2 (each
+    /// plane's rows are one run). Lines that L2 cannot keep until they are read go to the L3,
+    /// where Zen keeps what L2 evicts: either way they no longer come from DRAM when read.
+    #[inline(always)]
+    unsafe fn prefetch_band(
+        x: &[f32],
+        hw: usize,
+        w: usize,
+        y0: usize,
+        nr: usize,
+        planes: std::ops::Range<usize>,
+    ) {
+        assert!(planes.end * hw <= x.len() && (y0 + nr) * w <= hw);
+        for p in planes {
+            let r = x.as_ptr().add(p * hw + y0 * w);
+            for l in (0..nr * w).step_by(16) {
+                _mm_prefetch::<_MM_HINT_T1>(r.add(l) as *const i8);
+            }
         }
     }
 
@@ -1085,12 +1141,12 @@ mod avx2 {
         assert!(b.ckpt.len() == if stored { 0 } else { (h - 1) / 8 * row });
         // Sweep 1: down (top → bottom). It reads `x` for the first time, mostly from DRAM: in
         // ascending addresses, which the hardware prefetchers follow better than the
-        // descending rows of an up sweep (3% faster). When not `stored`, only the last row of
-        // every band but the last is kept (`ckpt`), and the last band is left to sweep 2.
+        // descending rows of an up sweep (3% faster), 8 rows at a time packed plane by plane
+        // (`pack_band`) while the next 8 are prefetched. When not `stored`, only the last row
+        // of every band but the last is kept (`ckpt`), and the last band is left to sweep 2.
         let is_ckpt = |y: usize| (y + 1).is_multiple_of(8) && y + 1 < h;
         let rows1 = if stored { h } else { (h - 1) / 8 * 8 };
         for y in 0..rows1 {
-            let next = (y + 1 < h).then_some(w as isize);
             let (prev, cur): (Option<&[f32]>, &mut [f32]) = if stored {
                 // each row straight into its place in `b.vert`
                 let (head, tail) = b.vert.split_at_mut(y * row);
@@ -1111,21 +1167,43 @@ mod avx2 {
                     ((y > 0).then_some(prev), cur)
                 }
             };
+            if y % 8 == 0 {
+                pack_band(x, dims, hw, y, 8.min(h - y), &mut b.xpack);
+            }
+            // an eighth of the next band's planes on the way to L2 per row: as it is read from
+            // DRAM, while this band's rows are computed
+            let next_band = y / 8 * 8 + 8;
+            if next_band < h {
+                let (i, nr) = (y % 8, 8.min(h - next_band));
+                prefetch_band(x, hw, w, next_band, nr, i * d / 8..(i + 1) * d / 8);
+            }
+            let xp = &b.xpack[y % 8 * row..][..row];
             vrow(
-                &mut b.row, dims, x, g[0], y, hw, prev, cur, next, None, None,
+                &mut b.row,
+                dims,
+                x,
+                g[0],
+                y,
+                hw,
+                prev,
+                cur,
+                None,
+                None,
+                Some(xp),
             );
             if !stored && is_ckpt(y) {
                 b.ckpt_max[y / 8 * wb * 8..][..wb * 8].copy_from_slice(&b.row.mrow);
             }
         }
-        // Sweep 2: bands of 8 rows bottom → top: (when not `stored`) the band's down rows again,
-        // from the kept row above it, packing `x` into `b.xpack` on the way, then the up rows
-        // (from `b.xpack`), then the band's right and left scans and the combine into `out`.
+        // Sweep 2: bands of 8 rows bottom → top: (when not `stored`) the band's rows of `x`
+        // packed into `b.xpack` and its down rows again, from the kept row above it, then the up
+        // rows (from `b.xpack`), then the band's right and left scans and the combine into `out`.
         for y0 in (0..h).step_by(8).rev() {
             let nr = 8.min(h - y0);
             // the band's first row in `b.vert`
             let v0 = if stored { y0 } else { 0 };
             if !stored {
+                pack_band(x, dims, hw, y0, nr, &mut b.xpack);
                 // `row.mrow`: the max of the row above the band; the up scan's is kept aside
                 std::mem::swap(&mut b.row.mrow, &mut b.up_max);
                 if y0 > 0 {
@@ -1141,7 +1219,7 @@ mod avx2 {
                         (y0 > 0).then(|| &b.ckpt[(y0 / 8 - 1) * row..][..row])
                     };
                     let next = (y + 1 < y0 + nr).then_some(w as isize);
-                    let xp = Some((&mut b.xpack[(y - y0) * row..][..row], false));
+                    let xp = Some(&b.xpack[(y - y0) * row..][..row]);
                     vrow(
                         &mut b.row,
                         dims,
@@ -1185,7 +1263,7 @@ mod avx2 {
                     cur,
                     next,
                     Some(&mut b.vert[vy * row..(vy + 1) * row]),
-                    (!stored).then(|| (&mut b.xpack[(y - y0) * row..][..row], true)),
+                    (!stored).then(|| &b.xpack[(y - y0) * row..][..row]),
                 );
             }
             hband(b, x, g[2], g[3], out, y0, nr, hw, v0);
