@@ -777,8 +777,11 @@ mod avx2 {
     }
 
     /// Rows y0 .. y0 + nr of `x` ([D,H,W]) packed into `dst` as nr blocked rows (as [`vrow`]
-    /// packs one), plane by plane: a plane's nr rows are one run of `x`, which the hardware
-    /// prefetchers follow, where a row's D planes, H·W apart, are D short streams.
+    /// packs one), two planes at a time: a plane's nr rows are one run of `x`, which the
+    /// hardware prefetchers follow, where a row's D planes, H·W apart, are D short runs; and
+    /// the two planes' vectors of a block fill one cache line of `dst`, written in one visit
+    /// (plane by plane, every line of `dst` came into L1 twice; in-process interleaved calls,
+    /// median ratio 0.95–0.96; four planes at a time no better).
     #[inline(always)]
     unsafe fn pack_band(
         x: &[f32],
@@ -790,16 +793,43 @@ mod avx2 {
     ) {
         let row = wb * d * 8;
         assert!(x.len() >= d * hw && (y0 + nr) * w <= hw && dst.len() >= nr * row);
-        let (w8, xp, dp) = (w / 8 * 8, x.as_ptr(), dst.as_mut_ptr());
-        for dd in 0..d {
-            let src = xp.add(dd * hw + y0 * w);
-            for i in 0..nr {
-                let (s, o) = (src.add(i * w), dp.add(i * row + dd * 8));
-                for k in 0..w / 8 {
-                    _mm256_storeu_ps(o.add(k * d * 8), _mm256_loadu_ps(s.add(8 * k)));
+        for dd in (0..d).step_by(2) {
+            let (src, o) = (
+                x.as_ptr().add(dd * hw + y0 * w),
+                dst.as_mut_ptr().add(dd * 8),
+            );
+            if dd + 1 < d {
+                pack_planes::<2>(src, o, (d, w, wb), hw, nr);
+            } else {
+                pack_planes::<1>(src, o, (d, w, wb), hw, nr);
+            }
+        }
+    }
+
+    /// N consecutive planes of [`pack_band`]: `src` at the first plane's row y0, `o` at its
+    /// first vector in the first packed row.
+    #[inline(always)]
+    unsafe fn pack_planes<const N: usize>(
+        src: *const f32,
+        o: *mut f32,
+        (d, w, wb): (usize, usize, usize),
+        hw: usize,
+        nr: usize,
+    ) {
+        let (w8, row) = (w / 8 * 8, wb * d * 8);
+        for i in 0..nr {
+            let (s, o) = (src.add(i * w), o.add(i * row));
+            for k in 0..w / 8 {
+                for p in 0..N {
+                    _mm256_storeu_ps(
+                        o.add(k * d * 8 + 8 * p),
+                        _mm256_loadu_ps(s.add(p * hw + 8 * k)),
+                    );
                 }
+            }
+            for p in 0..N {
                 for l in 0..w - w8 {
-                    *o.add((wb - 1) * d * 8 + l) = *s.add(w8 + l);
+                    *o.add((wb - 1) * d * 8 + 8 * p + l) = *s.add(p * hw + w8 + l);
                 }
             }
         }
