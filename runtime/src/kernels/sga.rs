@@ -17,9 +17,9 @@
 //! 1. `down` (rows top → bottom: the first read of `x` goes up the addresses, which the
 //!    hardware prefetchers follow better), vectorised over W: the input rows `x[:, y, :]` are
 //!    packed into blocked rows [⌈W/8⌉][D][8] (a block's D vectors contiguous), 8 rows at a
-//!    time and plane by plane: a plane's 8 rows are one run of `x`, where a row's D planes,
-//!    H·W apart, are D short runs that the hardware prefetchers do not follow and that a
-//!    power-of-two H·W maps onto a few cache sets; while a band's rows are computed the next
+//!    time and two planes at a time: a plane's 8 rows are one run of `x`, where a row's D
+//!    planes, H·W apart, are D short runs that the hardware prefetchers do not follow and that
+//!    a power-of-two H·W maps onto a few cache sets; while a band's rows are computed the next
 //!    band is prefetched into L2 (what L2 cannot hold goes on to the L3, not back to DRAM).
 //!    The recurrence runs from the previous blocked row to the current one, and the rows stay
 //!    in a per-thread blocked copy of the slice;
@@ -686,9 +686,9 @@ mod avx2 {
 
     /// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
     /// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of
-    /// the next row of the scan. With `merge` (the up scan), that blocked down row becomes
-    /// max(cur, down), the combine's first step. With `packed`, the row is already packed
-    /// there (by [`pack_band`]) and `x` is not read.
+    /// the next row of the scan, for the packing's prefetches. With `merge` (the up scan),
+    /// that blocked down row becomes max(cur, down), the combine's first step. With `packed`,
+    /// the row is already packed there (by [`pack_band`]) and `x` is not read.
     ///
     /// # Safety
     /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
@@ -1171,8 +1171,8 @@ mod avx2 {
         assert!(b.ckpt.len() == if stored { 0 } else { (h - 1) / 8 * row });
         // Sweep 1: down (top → bottom). It reads `x` for the first time, mostly from DRAM: in
         // ascending addresses, which the hardware prefetchers follow better than the
-        // descending rows of an up sweep (3% faster), 8 rows at a time packed plane by plane
-        // (`pack_band`) while the next 8 are prefetched. When not `stored`, only the last row
+        // descending rows of an up sweep (3% faster), 8 rows at a time packed two planes at a
+        // time (`pack_band`) while the next 8 are prefetched. When not `stored`, only the last row
         // of every band but the last is kept (`ckpt`), and the last band is left to sweep 2.
         let is_ckpt = |y: usize| (y + 1).is_multiple_of(8) && y + 1 < h;
         let rows1 = if stored { h } else { (h - 1) / 8 * 8 };
@@ -1248,7 +1248,6 @@ mod avx2 {
                     } else {
                         (y0 > 0).then(|| &b.ckpt[(y0 / 8 - 1) * row..][..row])
                     };
-                    let next = (y + 1 < y0 + nr).then_some(w as isize);
                     let xp = Some(&b.xpack[(y - y0) * row..][..row]);
                     vrow(
                         &mut b.row,
@@ -1259,7 +1258,7 @@ mod avx2 {
                         hw,
                         prev,
                         &mut tail[..row],
-                        next,
+                        None,
                         None,
                         xp,
                     );
