@@ -720,14 +720,9 @@ mod avx2 {
             None => {
                 let xb = r.xb.as_mut_ptr();
                 for dd in 0..d {
-                    let src = x.as_ptr().add(dd * hw + y * w);
                     prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
-                    for k in 0..w / 8 {
-                        _mm256_storeu_ps(xb.add((k * d + dd) * 8), _mm256_loadu_ps(src.add(8 * k)));
-                    }
-                    for l in 0..w - w8 {
-                        *xb.add(((wb - 1) * d + dd) * 8 + l) = *src.add(w8 + l);
-                    }
+                    let src = x.as_ptr().add(dd * hw + y * w);
+                    pack_planes::<1>(src, xb.add(dd * 8), (d, w, wb), hw, 1);
                 }
                 xb.cast_const()
             }
