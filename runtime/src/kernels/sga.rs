@@ -833,6 +833,8 @@ mod avx2 {
     /// Start fetching rows y0 .. y0 + nr of the planes `planes` of `x` ([D,H,W]) into L2 (each
     /// plane's rows are one run). Lines that L2 cannot keep until they are read go to the L3,
     /// where Zen keeps what L2 evicts: either way they no longer come from DRAM when read.
+    /// [`fetch_rows`] is its twin for the band transpose's weights (into L1, all planes, with
+    /// a real load on each page); the two are kept apart as each was measured in its place.
     #[inline(always)]
     unsafe fn prefetch_band(
         x: &[f32],
