@@ -166,6 +166,13 @@ impl LocalFilter<'_> {
                 padded[dst..dst + w].copy_from_slice(&xin[p * hw + yy * w..p * hw + yy * w + w]);
             }
         };
+        // Tap j = (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil]; with
+        // ky·dil, kx·dil ≤ 2·pad this is inside the padded plane for every x + 7 < w. Built
+        // here once, not per row: per row it was 6–7% of the kernel (a Zen 2 VM, DFN and SABF
+        // 5-D, 1 and 2 threads, calls interleaved).
+        let toff: Vec<usize> = (0..taps)
+            .map(|j| (j / k) * dil * ws + (j % k) * dil)
+            .collect();
         for yy in 0..pad.min(h) {
             copy_row(padded, yy);
         }
@@ -189,12 +196,12 @@ impl LocalFilter<'_> {
                 // SAFETY: AVX2+FMA present; bounds of every access are asserted in the callee.
                 // A full group runs with all planes in registers, a partial one plane by plane.
                 if planes == GROUP {
-                    x0 = unsafe { self.row_avx2::<GROUP>(padded, wb, pad, y, o) };
+                    x0 = unsafe { self.row_avx2::<GROUP>(padded, wb, pad, y, o, &toff) };
                 } else {
                     for p in 0..planes {
                         x0 = unsafe {
                             let (pp, op) = (&padded[p * ps..], &mut o[p * hw..]);
-                            self.row_avx2::<1>(pp, wb, pad, y, op)
+                            self.row_avx2::<1>(pp, wb, pad, y, op, &toff)
                         };
                     }
                 }
@@ -226,9 +233,10 @@ impl LocalFilter<'_> {
         pad: usize,
         y: usize,
         o: &mut [f32],
+        toff: &[usize],
     ) -> usize {
         use std::arch::x86_64::*;
-        let (h, w, k, dil) = (self.h, self.w, self.k, self.dil);
+        let (h, w, k) = (self.h, self.w, self.k);
         let (hw, ws) = (h * w, w + 2 * pad);
         let ps = (h + 2 * pad) * ws;
         let taps = k * k;
@@ -239,22 +247,7 @@ impl LocalFilter<'_> {
                 && wb.taps == taps
                 && wb.w == w
         );
-        // Tap j = (ky, kx) of pixel (y, x) is padded[(y + ky·dil)·ws + x + kx·dil]; with
-        // ky·dil, kx·dil ≤ 2·pad this is inside the padded plane for every x + 7 < w.
-        let mut toff = [0usize; 64];
-        let big = taps > toff.len();
-        let toff_vec: Vec<usize>;
-        let toff: &[usize] = if big {
-            toff_vec = (0..taps)
-                .map(|j| (j / k) * dil * ws + (j % k) * dil)
-                .collect();
-            &toff_vec
-        } else {
-            for (j, t) in toff.iter_mut().enumerate().take(taps) {
-                *t = (j / k) * dil * ws + (j % k) * dil;
-            }
-            &toff[..taps]
-        };
+        assert!(toff.len() == taps && toff.iter().all(|&t| t <= 2 * pad * (ws + 1)));
         let row0 = padded.as_ptr().add(y * ws);
         // this row's weights ([`Weights`]): block b's tap j at wrow + (b·k² + j)·16, the
         // tail's at wrow + w16·k² + j·(w − w16)
