@@ -5,7 +5,7 @@
 //! **Threads.** Work items are groups of [`GROUP`] planes.
 //! **Memory.** Each plane is copied into a zero-padded scratch plane (so every tap is an
 //! unconditional load and the borders need no special case), each row just before the first
-//! output row that reads it, with the input a few rows further on prefetched; the weights of
+//! output row that reads it, with the next input row prefetched; the weights of
 //! one image row (k² rows of W floats) stay in L1 while the group's planes stream through them.
 //! They are regrouped first (once per call, [`Weights`]): by image row, and in a row by
 //! blocks of 16 pixels, so that the weights stream through the caches in the order the
@@ -26,10 +26,12 @@ use super::Threads;
 /// Planes per work item: 4 planes share each weight load (1.25 loads per FMA).
 const GROUP: usize = 4;
 
-/// How many rows ahead of the copy the input is prefetched. Measured at [1,64,48,64,128], k 5,
-/// dilation 2, on a 2-core Xeon VM: 4 rows −12% (1 thread) / −10% (2 threads), 12 rows −9% / −8%
-/// (the copy spread over the rows alone: −4% / within noise).
-const PREFETCH_ROWS: usize = 4;
+/// How many rows ahead of the copy the input is prefetched (into L1). One row: further ahead
+/// the lines are evicted again by the weights streaming through L1 before the copy reads them.
+/// Measured on a 2-core Zen 2 VM, DFN 5-D [1,64,48,64,128] k 5 and k 3 and SABF, dilation 2,
+/// 1 and 2 threads, calls interleaved: 1 row 0.93–0.94 of the time with 4 rows, 2 rows
+/// 0.95–0.98, none 1.05–1.16. (On a Xeon VM 4 rows had been 10–12% faster than none.)
+const PREFETCH_ROWS: usize = 1;
 
 /// The weights as the filter reads them: per image row, the pixels in blocks of 16, each
 /// block's k² taps one after the other ([W/16][k²][16]), then the row's last W mod 16 pixels
