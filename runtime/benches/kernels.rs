@@ -16,7 +16,10 @@
 //! cost volume, which only streams its output, is bounded by the streaming-write bandwidth.
 //! The kernel's median sample is the main figure; its best sample is shown beside it, the
 //! like-for-like figure against probes that keep their better run (on a VM whose neighbours
-//! take memory bandwidth and cache, the median moves by a third between runs).
+//! take memory bandwidth and cache, the median moves by a third between runs). A probe also
+//! runs just before each kernel, and a further column sets each kernel against the better of
+//! the probes on either side of it: the same machine state as the kernel's own samples,
+//! where the run's before and after probes can be an hour and a neighbour's load apart.
 //! A second table compares SGA's two plans for its down scan (`sga::Plan`), each forced.
 
 #[path = "../tests/kernels_support/mod.rs"]
@@ -369,7 +372,11 @@ fn main() {
         .measurement_time(Duration::from_secs(2))
         .configure_from_args();
     let all = benches(full_size);
+    // a probe just before each kernel too: the kernel's own figures are set against the better
+    // of the probes on either side of it (on a VM the probes move by half within an hour)
+    let mut beside = Vec::with_capacity(all.len());
     for b in &all {
+        beside.push(if beside.is_empty() { before } else { probe() });
         // Inputs and output on 64-byte boundaries, as onnxruntime and dafc's tract adapter
         // allocate tensors (a `Vec`'s data is 16 bytes off one with glibc, and the kernels'
         // timings depend on it: LGA ×2 took 163–227 ms on such inputs, 139–147 aligned).
@@ -412,6 +419,7 @@ fn main() {
     };
     println!("\nroofline probe before: {}", show(before));
     println!("roofline probe after:  {}", show(after));
+    beside.push(after);
     let better = |i: usize| before[i].max(after[i]);
     let (bw, wbw, fma, muladd) = (
         env_f64("DAFC_TRIAD_GBS", better(0)),
@@ -422,30 +430,40 @@ fn main() {
     println!(
         "roofline used: {bw:.1} GB/s triad, {wbw:.1} GB/s streaming write, {fma:.1} GFLOP/s FMA, {muladd:.1} GFLOP/s mul+add"
     );
-    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | best sample (ms) | best, % of roofline | reference measured |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---|");
-    for b in &all {
+    // the roofline bound (s) of `b` and what binds it, with probe values `p`
+    let bound_of = |b: &Bench, p: [f64; 4]| {
+        let peak = if b.muladd { p[3] } else { p[2] };
+        let band = if b.write_bound { p[1] } else { p[0] };
+        let (mem, compute) = (b.bytes / (band * 1e9), b.flops / (peak * 1e9));
+        let by = match (mem >= compute, b.write_bound, b.muladd) {
+            (true, true, _) => "streaming write",
+            (true, false, _) => "triad",
+            (false, _, true) => "mul+add",
+            (false, _, false) => "FMA",
+        };
+        (mem.max(compute), by)
+    };
+    println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | best sample (ms) | best, % of roofline | % of roofline, probes beside it (best) | reference measured |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---|");
+    let used = [bw, wbw, fma, muladd];
+    // the probes on either side of kernel i (the overrides above, where given, win)
+    let near = |i: usize| -> [f64; 4] {
+        let names = [
+            "DAFC_TRIAD_GBS",
+            "DAFC_WRITE_GBS",
+            "DAFC_PEAK_GFLOPS",
+            "DAFC_MULADD_GFLOPS",
+        ];
+        std::array::from_fn(|k| env_f64(names[k], beside[i][k].max(beside[i + 1][k])))
+    };
+    for (i, b) in all.iter().enumerate() {
         let t = median(&format!("{}/optimized_2t", b.name));
         let tb = best(&format!("{}/optimized_2t", b.name));
         let r = median(&format!("{}/reference", b.name)) * b.scale;
-        let (peak, peak_name) = if b.muladd {
-            (muladd, "mul+add")
-        } else {
-            (fma, "FMA")
-        };
-        let (band, band_name) = if b.write_bound {
-            (wbw, "streaming write")
-        } else {
-            (bw, "triad")
-        };
-        let (mem, compute) = (b.bytes / (band * 1e9), b.flops / (peak * 1e9));
-        let (bound, by) = if mem >= compute {
-            (mem, band_name)
-        } else {
-            (compute, peak_name)
-        };
+        let (bound, by) = bound_of(b, used);
+        let (bound_near, _) = bound_of(b, near(i));
         println!(
-            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {by} | {:.0}% | {:.2} | {:.0}% | {} |",
+            "| {} | {:.2} | {:.1} | {:.1}x | {:.1} | {:.1} | {:.2} | {by} | {:.0}% | {:.2} | {:.0}% | {:.0}% ({:.0}%) | {} |",
             b.name,
             t * 1e3,
             r * 1e3,
@@ -456,7 +474,17 @@ fn main() {
             100.0 * bound / t,
             tb * 1e3,
             100.0 * bound / tb,
+            100.0 * bound_near / t,
+            100.0 * bound_near / tb,
             b.note
+        );
+    }
+    println!("\nprobes beside each kernel (triad GB/s, write GB/s, FMA GFLOP/s, mul+add GFLOP/s: better of the two on either side)");
+    for (i, b) in all.iter().enumerate() {
+        let p = near(i);
+        println!(
+            "- {}: {:.1} / {:.1} / {:.1} / {:.1}",
+            b.name, p[0], p[1], p[2], p[3]
         );
     }
     println!("\n| SGA kernel, 2 threads | as run (ms) | stored (ms) | recomputed (ms) | recomputed / stored |");
