@@ -3,7 +3,7 @@
 //! Build: `rustc -O roofline.rs && ./roofline` (the FMA loops enable AVX2/FMA themselves).
 //! - STREAM triad `a = b + s*c` on 2 threads over 3×64 MiB arrays (counts 3 streams, 12 B/element;
 //!   write-allocate traffic is NOT counted, as in STREAM);
-//! - FMA peak: 2 threads × independent chains of 8-wide FMAs (2 flops per lane);
+//! - FMA peak: 2 threads × independent chains of 8-wide FMAs (2 flops per lane), best of 5;
 //! - mul+add peak: the same with separate vmulps/vaddps (the SGA/LGA bit-exact kernels' bound);
 //! - streaming write: 2 threads filling 96 MiB with non-temporal stores (the bound of a kernel
 //!   that only writes a volume far larger than the caches, as the concat cost volume does).
@@ -43,16 +43,22 @@ pub fn flops(threads: usize, sep: bool) -> f64 {
             return f64::NAN;
         }
         let iters = 200_000_000 / 12;
-        let t = Instant::now();
-        // SAFETY: AVX2 and FMA were detected above.
-        let hs: Vec<_> = (0..threads)
-            .map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) }))
-            .collect();
-        let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
-        let dt = t.elapsed().as_secs_f64();
-        std::hint::black_box(s);
-        // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
-        (threads * iters * 12 * 8 * 2) as f64 / dt / 1e9
+        // the best of 5 (tens of ms each), as the bandwidth probes keep their best of 10: one
+        // run caught by a neighbour's burst had put the FMA peak at half its value
+        let mut best = 0f64;
+        for _ in 0..5 {
+            let t = Instant::now();
+            // SAFETY: AVX2 and FMA were detected above.
+            let hs: Vec<_> = (0..threads)
+                .map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) }))
+                .collect();
+            let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
+            let dt = t.elapsed().as_secs_f64();
+            std::hint::black_box(s);
+            // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
+            best = best.max((threads * iters * 12 * 8 * 2) as f64 / dt / 1e9);
+        }
+        best
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
