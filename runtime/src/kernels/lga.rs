@@ -99,7 +99,10 @@ fn pass(
     pool::for_each_index(
         threads,
         n * bands,
-        || vec![0.0f32; BAND * taps * TAP_STRIDE],
+        // on a cache line: a `Vec` this size is 16 bytes past one (glibc's mmap'd blocks), and
+        // every other chunk's filter loads then crossed a line (a Zen 2 VM, [1,193,288,528] ×2,
+        // calls interleaved: 0.93–1.00 of the time, median of six runs ~0.97)
+        || crate::alloc::Aligned::zeroed(BAND * taps * TAP_STRIDE),
         |fseg, item| {
             let (ni, y0) = (item / bands, item % bands * BAND);
             let y1 = (y0 + BAND).min(h);
