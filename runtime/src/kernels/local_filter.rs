@@ -213,9 +213,8 @@ impl LocalFilter<'_> {
                 for p in 0..planes {
                     let base = p * ps + y * ws + x;
                     let mut acc = 0.0f32;
-                    for j in 0..taps {
-                        let (ky, kx) = (j / k, j % k);
-                        acc += padded[base + ky * dil * ws + kx * dil] * wb.data[wb.index(y, j, x)];
+                    for (j, &t) in toff.iter().enumerate() {
+                        acc += padded[base + t] * wb.data[wb.index(y, j, x)];
                     }
                     o[p * hw + y * w + x] = acc + self.bias.map_or(0.0, |b| b[y * w + x]);
                 }
