@@ -110,6 +110,13 @@ impl Aligned {
     }
 }
 
+impl Default for Aligned {
+    /// No elements.
+    fn default() -> Aligned {
+        Aligned::zeroed(0)
+    }
+}
+
 impl std::ops::Deref for Aligned {
     type Target = [f32];
     fn deref(&self) -> &[f32] {
