@@ -941,32 +941,25 @@ mod avx2 {
         ((x / 8 * planes + p) * 8 + x % 8) * 8
     }
 
-    /// Rows `i0 .. i0 + 4` (those below `nr`) of an 8×8 output block, in the reference's
-    /// combine order: `o = down; o = where(o < up, up, o); … right; … left` (each
-    /// `where(o < a, a, o)` is `max_ps(a, o)`: the ordered `<` is false on NaN, so a NaN `o`
-    /// sticks). `vert(i)` = (max(up, down), out) pointers of row i; `stream`: write `out` with
-    /// streaming stores.
+    /// Rows `i0 .. i0 + 4` (those below `nr`; the others are left zero) of an 8×8 output
+    /// block, in the reference's combine order: `o = down; o = where(o < up, up, o); … right;
+    /// … left` (each `where(o < a, a, o)` is `max_ps(a, o)`: the ordered `<` is false on NaN,
+    /// so a NaN `o` sticks). `ud(i)` points at row i's max(up, down).
     #[inline(always)]
     unsafe fn combine4(
         r: [__m256; 4],
         l: [__m256; 4],
-        vert: impl Fn(usize) -> (*const f32, *mut f32),
+        ud: impl Fn(usize) -> *const f32,
         i0: usize,
         nr: usize,
-        stream: bool,
-    ) {
-        for k in 0..4 {
+    ) -> [__m256; 4] {
+        let mut o = [_mm256_setzero_ps(); 4];
+        for (k, ok) in o.iter_mut().enumerate() {
             if i0 + k < nr {
-                let (ud, p) = vert(i0 + k);
-                let o = _mm256_loadu_ps(ud);
-                let o = _mm256_max_ps(l[k], _mm256_max_ps(r[k], o));
-                if stream {
-                    _mm256_stream_ps(p, o);
-                } else {
-                    _mm256_storeu_ps(p, o);
-                }
+                *ok = _mm256_max_ps(l[k], _mm256_max_ps(r[k], _mm256_loadu_ps(ud(i0 + k))));
             }
         }
+        o
     }
 
     /// Where the combine of one band reads and writes: rows y0 .. y0 + nr; `vert` (the whole
@@ -987,14 +980,19 @@ mod avx2 {
         stream: bool,
     }
 
-    /// The combine of the `nb` blocks of 8 columns from xb (a multiple of 8), every plane: the
+    /// The combine of the `NB` blocks of 8 columns from xb (a multiple of 8), every plane: the
     /// right / left columns are transposed back to rows (two halves of 4 rows) and combined
-    /// with max(up, down) in the reference order ([`combine4`]). With `c.stream` (nb = 2, xb a
+    /// with max(up, down) in the reference order ([`combine4`]). With `c.stream` (NB = 2, xb a
     /// multiple of 16) the two halves of each row's cache line are written one after the other
     /// with streaming stores: no read for ownership of `out`, which would otherwise evict the
-    /// slice's input and vertical result from the caches.
+    /// slice's input and vertical result from the caches. Both blocks' 4 rows are combined
+    /// before any is stored, so that each line's two halves go out back to back: stored block
+    /// by block, every line had three other lines' streaming stores between its halves, and
+    /// at W = 256 (rows 1 KB apart) the combine took 3× as long per column as at W = 240
+    /// (Zen 3, one thread: [1,16,48,64,256] 0.84 of the time, calls interleaved; other widths
+    /// and two threads, where both cores' stores share the memory bus, 0.96–1.00).
     #[inline(always)]
-    unsafe fn combine_blocks<const FULL: bool>(c: &Combine, xb: usize, nb: usize) {
+    unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usize) {
         let (d, w, wb) = (c.d, c.w, c.wb);
         // a full band (all but perhaps the last) stores all 8 rows: no test per row
         let nr = if FULL { 8 } else { c.nr };
@@ -1010,21 +1008,35 @@ mod avx2 {
                 c.out.add(c.y0 * w + x0),
             )
         };
-        let bases = [base(0), base(nb - 1)];
+        let bases: [_; NB] = std::array::from_fn(base);
         for dd in 0..d {
             for half in 0..2 {
-                for &(rb, lb, vb, ob) in &bases[..nb] {
+                let mut o = [[_mm256_setzero_ps(); 4]; NB];
+                for (oj, &(rb, lb, vb, _)) in o.iter_mut().zip(&bases) {
                     // the block's 8 columns of plane dd are contiguous
                     let rp = std::array::from_fn(|i| rb.add(dd * LEFT_STRIDE + i * 8));
                     let lp = std::array::from_fn(|i| lb.add(dd * LEFT_STRIDE + i * 8));
-                    let vert =
-                        |i: usize| (vb.add(i * wb * d * 8 + dd * 8), ob.add(dd * c.hw + i * w));
+                    let ud = |i: usize| vb.add(i * wb * d * 8 + dd * 8);
                     let (r, l) = if half == 0 {
                         (t8x8_half::<0>(rp), t8x8_half::<0>(lp))
                     } else {
                         (t8x8_half::<1>(rp), t8x8_half::<1>(lp))
                     };
-                    combine4(r, l, vert, 4 * half, nr, c.stream);
+                    *oj = combine4(r, l, ud, 4 * half, nr);
+                }
+                for k in 0..4 {
+                    let i = 4 * half + k;
+                    if i >= nr {
+                        break;
+                    }
+                    for (oj, &(.., ob)) in o.iter().zip(&bases) {
+                        let p = ob.add(dd * c.hw + i * w);
+                        if c.stream {
+                            _mm256_stream_ps(p, oj[k]);
+                        } else {
+                            _mm256_storeu_ps(p, oj[k]);
+                        }
+                    }
                 }
             }
         }
@@ -1134,10 +1146,11 @@ mod avx2 {
             };
             if nb > 0 {
                 let xb = xx + 1 - 8 * nb;
-                if nr == 8 {
-                    combine_blocks::<true>(&ctx, xb, nb);
-                } else {
-                    combine_blocks::<false>(&ctx, xb, nb);
+                match (nr == 8, nb == 2) {
+                    (true, true) => combine_blocks::<true, 2>(&ctx, xb),
+                    (true, false) => combine_blocks::<true, 1>(&ctx, xb),
+                    (false, true) => combine_blocks::<false, 2>(&ctx, xb),
+                    (false, false) => combine_blocks::<false, 1>(&ctx, xb),
                 }
             }
         }
