@@ -20,8 +20,9 @@ fn sga_matches_reference_bit_exactly() {
 fn sga_simd_boundaries_bit_exactly() {
     let mut seed = 1500;
     for d in [7, 8, 9, 15, 16, 17] {
-        // 16 and 32: whole cache lines per row, the streaming-store combine on aligned outputs
-        for w in [7, 8, 9, 16, 17, 32] {
+        // 16 and 32: whole cache lines per row, the streaming-store combine on aligned outputs;
+        // 128: its groups of 32 columns (see `sga::combine_group`)
+        for w in [7, 8, 9, 16, 17, 32, 128] {
             // the AVX2 path works on bands of 8 rows: heights around the band edges
             for h in [1, 2, 3, 5, 7, 8, 9, 16, 17] {
                 let mut rng = Rng::new(seed);
@@ -39,7 +40,7 @@ fn sga_simd_boundaries_bit_exactly() {
 fn sga_plans_bit_exactly() {
     let mut seed = 1900;
     for d in [1, 7, 9, 17, 65] {
-        for w in [7, 16, 17, 32] {
+        for w in [7, 16, 17, 32, 128] {
             for h in [1, 7, 8, 9, 15, 16, 17, 24, 25, 33] {
                 let mut rng = Rng::new(seed);
                 let mut case = cases::sga_sized(&mut rng, seed, d, h, w);

@@ -28,11 +28,12 @@
 //!    first step (`max(up, down)`, in place); then the band is turned into band layout (8
 //!    rows of a column per vector, 8×8 register transposes; blocks of 8 columns interleaved
 //!    per plane, so that a block's 8 columns of a plane are one run for the transposes in and
-//!    out) and the `left` (kept whole) and `right` (a ring of 16 columns) scans run over it,
-//!    in the same layout, vectorised over the 8 rows; every finished block of 8 (or, on
-//!    64-byte-aligned rows with W a multiple of 16, 16) columns is transposed back and
-//!    combined with that max in the reference order into `out` (with streaming stores of
-//!    whole cache lines in the 16-column case: no read for ownership of `out`).
+//!    out) and the `left` (kept whole) and `right` (a ring of 16 or 32 columns) scans run over
+//!    it, in the same layout, vectorised over the 8 rows; every finished group of 8 (or, on
+//!    64-byte-aligned rows with W a multiple of 16, 16; with W a multiple of 128, 32) columns
+//!    is transposed back and combined with that max in the reference order into `out` (with
+//!    streaming stores of whole cache lines in the 16- and 32-column cases: no read for
+//!    ownership of `out`; see [`combine_group`]).
 //!
 //! **Two plans for the down scan** ([`Plan`]). `Stored` keeps all H rows of it, a buffer as
 //! large as the slice, and reads `x` in sweep 2 again for the up rows and the band
@@ -391,7 +392,7 @@ mod avx2 {
         row: RowBufs,
         /// band input, left scan (band layout blocked by 8 columns, [⌈W/8⌉][D][8][8]: the
         /// combine reads a block's 8 columns of a plane as one run) and the right scan's last
-        /// 16 columns (two blocks in the same layout)
+        /// [`RING`] columns (blocks in the same layout)
         xh: Aligned,
         lh: Aligned,
         ring: Aligned,
@@ -436,7 +437,7 @@ mod avx2 {
                 },
                 xh: z(wb * d * 64),
                 lh: z(wb * d * LEFT_STRIDE),
-                ring: z(16 * d * 8),
+                ring: z(RING * d * 8),
                 wr: z(wb * 5 * 64),
                 wl: z(wb * 5 * 64),
                 zero: z(w.max(8)),
@@ -492,6 +493,27 @@ mod avx2 {
                     c.push(b);
                 });
             }
+        }
+    }
+
+    /// Columns of the right scan's ring: the widest group that [`combine_group`] combines.
+    const RING: usize = 32;
+
+    /// How many columns of the right scan are combined into `out` at a time, and the ring's
+    /// columns in use. With streaming stores each row's 8 pixels of a block are half a
+    /// cache line, and a group writes every row's lines back to back; 16 columns (one line
+    /// per row) fill the L1 least. When W is a multiple of 128, a plane's 8 rows of `out`
+    /// are a multiple of 512 bytes apart and a 16-column group's 8 lines share their
+    /// address bits 6–8: their streaming stores ran a tenth of the kernel slower, one thread,
+    /// than 32-column groups (two lines per row; the ring then no longer fits the L1 with
+    /// the rest, 3–7% slower at other widths). Zen 3, [1,16,48,64,W] and [1,16,48,32,W] one
+    /// thread, calls interleaved: W = 128, 256, 384, 512, 640 0.88–0.91 of the time; 96, 176,
+    /// 192, 240, 320, 352 1.03–1.07.
+    fn combine_group(w: usize, stream: bool) -> usize {
+        match (stream, w % 128 == 0) {
+            (true, true) => 32,
+            (true, false) => 16,
+            (false, _) => 8,
         }
     }
 
@@ -974,7 +996,9 @@ mod avx2 {
         y0: usize,
         nr: usize,
         vert: *const f32,
+        /// the right scan's ring and how many columns of it are in use
         right: *const f32,
+        ring_cols: usize,
         left: *const f32,
         out: *mut f32,
         stream: bool,
@@ -982,12 +1006,13 @@ mod avx2 {
 
     /// The combine of the `NB` blocks of 8 columns from xb (a multiple of 8), every plane: the
     /// right / left columns are transposed back to rows (two halves of 4 rows) and combined
-    /// with max(up, down) in the reference order ([`combine4`]). With `c.stream` (NB = 2, xb a
-    /// multiple of 16) the two halves of each row's cache line are written one after the other
-    /// with streaming stores: no read for ownership of `out`, which would otherwise evict the
-    /// slice's input and vertical result from the caches. Both blocks' 4 rows are combined
-    /// before any is stored, so that each line's two halves go out back to back: stored block
-    /// by block, every line had three other lines' streaming stores between its halves, and
+    /// with max(up, down) in the reference order ([`combine4`]). With `c.stream` (NB = 2 or 4,
+    /// xb a multiple of 8·NB) the halves of each row's cache lines are written one after the
+    /// other with streaming stores: no read for ownership of `out`, which would otherwise
+    /// evict the slice's input and vertical result from the caches. All blocks' 4 rows are
+    /// combined before any is stored, so that each line's two halves go out back to back:
+    /// stored block by block, every line had three other lines' streaming stores between its
+    /// halves, and
     /// at W = 256 (rows 1 KB apart) the combine took 3× as long per column as at W = 240
     /// (Zen 3, one thread: [1,16,48,64,256] 0.84 of the time, calls interleaved; other widths
     /// and two threads, where both cores' stores share the memory bus, 0.96–1.00).
@@ -1002,7 +1027,7 @@ mod avx2 {
         let base = |j: usize| {
             let x0 = xb + 8 * j;
             (
-                c.right.add(band_at(x0 % 16, 0, d)),
+                c.right.add(band_at(x0 % c.ring_cols, 0, d)),
                 c.left.add(band_at(x0, 0, d)),
                 c.vert.add(x0 / 8 * d * 8),
                 c.out.add(c.y0 * w + x0),
@@ -1104,14 +1129,17 @@ mod avx2 {
                 std::ptr::null_mut(),
             );
         }
-        // Right: x = 0 → W−1 into a ring of 16 columns; each finished block of 8 (streaming:
-        // 16) columns is combined into `out` (transposed back to rows on the way).
+        // Right: x = 0 → W−1 into a ring of 16 or 32 columns; each finished group of 8, 16 or
+        // 32 columns (`combine_group`) is combined into `out` (transposed back to rows on the
+        // way).
         let op = out.as_mut_ptr();
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
         let stream = w % 16 == 0 && (op as usize).is_multiple_of(64);
-        // column x of the ring: its two blocks in band layout, as the left buffer
-        let slot = |x: usize| band_at(x % 16, 0, d);
+        let group = combine_group(w, stream);
+        let ring_cols = group.max(16);
+        // column x of the ring: its blocks in band layout, as the left buffer
+        let slot = |x: usize| band_at(x % ring_cols, 0, d);
         let ctx = Combine {
             d,
             w,
@@ -1121,6 +1149,7 @@ mod avx2 {
             nr,
             vert,
             right: ring,
+            ring_cols,
             left: lh,
             out: op,
             stream,
@@ -1139,18 +1168,16 @@ mod avx2 {
                     std::ptr::null_mut(),
                 );
             }
-            let nb = match (stream, xx % 16) {
-                (true, 15) => 2,
-                (false, 7 | 15) => 1,
-                _ => 0,
-            };
-            if nb > 0 {
-                let xb = xx + 1 - 8 * nb;
-                match (nr == 8, nb == 2) {
-                    (true, true) => combine_blocks::<true, 2>(&ctx, xb),
-                    (true, false) => combine_blocks::<true, 1>(&ctx, xb),
-                    (false, true) => combine_blocks::<false, 2>(&ctx, xb),
-                    (false, false) => combine_blocks::<false, 1>(&ctx, xb),
+            // (with streaming stores W is a multiple of the group: no partial group is left)
+            if (xx + 1) % group == 0 {
+                let xb = xx + 1 - group;
+                match (nr == 8, group) {
+                    (true, 32) => combine_blocks::<true, 4>(&ctx, xb),
+                    (true, 16) => combine_blocks::<true, 2>(&ctx, xb),
+                    (true, _) => combine_blocks::<true, 1>(&ctx, xb),
+                    (false, 32) => combine_blocks::<false, 4>(&ctx, xb),
+                    (false, 16) => combine_blocks::<false, 2>(&ctx, xb),
+                    (false, _) => combine_blocks::<false, 1>(&ctx, xb),
                 }
             }
         }
