@@ -33,7 +33,10 @@
 //!    64-byte-aligned rows with W a multiple of 16, 16; with W a multiple of 128, 32) columns
 //!    is transposed back and combined with that max in the reference order into `out` (with
 //!    streaming stores of whole cache lines in the 16- and 32-column cases: no read for
-//!    ownership of `out`; see [`combine_group`]).
+//!    ownership of `out`; see [`combine_group`]). Where `out`'s rows do not start on cache
+//!    lines (W not a multiple of 16, or `out` itself off a line), the band is combined into a
+//!    staging buffer in the caches instead, and each plane's rows of the band, one run of
+//!    `out`, are then streamed out ([`stream_run`]).
 //!
 //! **Two plans for the down scan** ([`Plan`]). `Stored` keeps all H rows of it, a buffer as
 //! large as the slice, and reads `x` in sweep 2 again for the up rows and the band
@@ -401,6 +404,9 @@ mod avx2 {
         wl: Aligned,
         /// a row of zeros standing in for the rows below the image in a partial band
         zero: Aligned,
+        /// the band's output ([D][8][W]) when it cannot be streamed into `out` as it is
+        /// combined (see [`hband`]); empty until it is first needed
+        staged: Aligned,
     }
 
     /// The buffers of one vertical-scan row.
@@ -441,6 +447,7 @@ mod avx2 {
                 wr: z(wb * 5 * 64),
                 wl: z(wb * 5 * 64),
                 zero: z(w.max(8)),
+                staged: z(if w % 16 == 0 { 0 } else { d * 8 * w }),
             }
         }
     }
@@ -1088,6 +1095,7 @@ mod avx2 {
     ) {
         let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
+        let (out_hw, out_y0) = (hw, y0);
         assert!(b.vert.len() >= (v0 + nr) * wb * d * 8);
         let vert = b.vert.as_ptr().add(v0 * wb * d * 8);
         // element (row i of the band, plane dd, pixel x) of the blocked vertical rows
@@ -1135,7 +1143,19 @@ mod avx2 {
         let op = out.as_mut_ptr();
         // Streaming stores need 32-byte-aligned addresses and fill whole lines only when every
         // row starts on one (onnxruntime and dafc's tract adapter allocate 64-byte aligned).
+        // Otherwise the band goes to `b.staged` ([D][8][W]: planes 8·W apart, from row 0) and
+        // is streamed out below: with plain stores into `out` every line of it was first read
+        // for ownership, and the kernel took 6–11% longer (Zen 3, one thread, W = 120, 175,
+        // 311, 312, calls interleaved; two threads 3–9%).
         let stream = w % 16 == 0 && (op as usize).is_multiple_of(64);
+        if !stream && b.staged.len() < d * 8 * w {
+            b.staged = Aligned::zeroed(d * 8 * w);
+        }
+        let (op, hw, y0) = if stream {
+            (op, hw, y0)
+        } else {
+            (b.staged.as_mut_ptr(), 8 * w, 0)
+        };
         let group = combine_group(w, stream);
         let ring_cols = group.max(16);
         // column x of the ring: its blocks in band layout, as the left buffer
@@ -1191,6 +1211,32 @@ mod avx2 {
                 }
             }
         }
+        if !stream {
+            for dd in 0..d {
+                // the band's nr rows of plane dd are one run of `out`
+                let at = dd * out_hw + out_y0 * w;
+                stream_run(&b.staged[dd * 8 * w..][..nr * w], &mut out[at..at + nr * w]);
+            }
+        }
+    }
+
+    /// `dst = src` (one run of `out`), the whole cache lines of `dst` with streaming stores
+    /// and the partial lines at either end (shared with the bands above and below) with plain
+    /// ones.
+    #[inline(always)]
+    unsafe fn stream_run(src: &[f32], dst: &mut [f32]) {
+        assert!(src.len() == dst.len());
+        let n = dst.len();
+        let (s, o) = (src.as_ptr(), dst.as_mut_ptr());
+        // floats up to the first line boundary, and the end of the last whole line
+        let head = o.align_offset(64).min(n);
+        let body = head + (n - head) / 16 * 16;
+        dst[..head].copy_from_slice(&src[..head]);
+        for i in (head..body).step_by(16) {
+            _mm256_stream_ps(o.add(i), _mm256_loadu_ps(s.add(i)));
+            _mm256_stream_ps(o.add(i + 8), _mm256_loadu_ps(s.add(i + 8)));
+        }
+        dst[body..].copy_from_slice(&src[body..]);
     }
 
     /// One (n, c) slice (`x`, `out` [D,H,W], `g[k]` [5,H,W]), see the module docs.
