@@ -44,7 +44,7 @@
 //! sweep 2 recomputes each band's down rows from the kept row above the band, packing the
 //! band's rows of `x` once for the down rows, the up rows and the band transpose: a third
 //! vertical scan, for a per-thread working set of one slice instead of two. [`run`] picks
-//! `Stored` while every working thread's two slices' worth fits the last-level cache.
+//! `Stored` while every working thread's two slices' worth fits half the last-level cache.
 //!
 //! The recurrence steps three disparities at a time, so that the d−1, d, d+1 taps rotate
 //! through register names instead of being moved (the moves took the add pipes' slots on
@@ -96,8 +96,8 @@ enum Scratch {
 /// Where the AVX2 path keeps the `down` scan until the combine (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Plan {
-    /// [`Plan::Stored`] while every working thread's slice and down scan fit in the last-level
-    /// cache together, else [`Plan::Recomputed`].
+    /// [`Plan::Stored`] while every working thread's slice and down scan fit in half the
+    /// last-level cache together, else [`Plan::Recomputed`].
     Auto,
     /// The down scan of the whole slice, in a buffer as large as the slice.
     Stored,
@@ -132,9 +132,14 @@ pub fn run_planned(
             // saves 5% on GANet-deep's 4.4 MB slices and 12% on 13.8 MB ones (KITTI size),
             // where the stored scan and the slice's second read spill to DRAM. On an
             // AVX-512 Xeon VM (its L3 shown as 480 MB, believed as 32 MB: `cache`) stored
-            // was 3% faster on GANet-deep's slices and recomputed ~8% on KITTI-size ones.
+            // was 3% faster on GANet-deep's slices and recomputed ~8% on KITTI-size ones; on a
+            // Zen 3 VM (32 MB L3) recomputed was 9% faster on GANet-deep's slices at 2 threads
+            // (17.6 MB of working sets; calls interleaved, median of 20 pairs, twice) and 2%
+            // at 1 thread. A VM's L3 is shared with its neighbours and with the rest of the
+            // slice's traffic (the other slices' `x` and `out` stream through it), so the
+            // working sets must fit in half of it.
             let working = pool::count(threads).min(shape[0] * shape[1]).max(1);
-            working * 2 * vol * 4 <= cache::last_level_bytes()
+            working * 2 * vol * 4 <= cache::last_level_bytes() / 2
         }
     };
     pool::for_each_chunk(
