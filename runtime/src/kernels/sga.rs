@@ -452,7 +452,7 @@ mod avx2 {
                 wr: z(wb * 5 * 64),
                 wl: z(wb * 5 * 64),
                 zero: z(w.max(8)),
-                staged: z(if w % 16 == 0 { 0 } else { d * 8 * w }),
+                staged: z(if w.is_multiple_of(16) { 0 } else { d * 8 * w }),
             }
         }
     }
@@ -522,7 +522,7 @@ mod avx2 {
     /// thread, calls interleaved: W = 128, 256, 384, 512, 640 0.88–0.91 of the time; 96, 176,
     /// 192, 240, 320, 352 1.03–1.07.
     fn combine_group(w: usize, stream: bool) -> usize {
-        match (stream, w % 128 == 0) {
+        match (stream, w.is_multiple_of(128)) {
             (true, true) => 32,
             (true, false) => 16,
             (false, _) => 8,
@@ -998,8 +998,9 @@ mod avx2 {
 
     /// Where the combine of one band reads and writes: rows y0 .. y0 + nr; `vert` (the whole
     /// slice, blocked) already holds max(up, down) for these rows (see [`vrow`]); `right` (a
-    /// ring of 16 columns) and `left` in band layout; `out` [D,H,W]. With `stream`, every row
-    /// of `out` starts on a 64-byte boundary and W is a multiple of 16.
+    /// ring of 16 or 32 columns) and `left` in band layout; `out` [D,H,W] planes `hw` apart
+    /// (`out` itself, or the band's staging buffer with y0 = 0). With `stream`, every row of
+    /// `out` starts on a 64-byte boundary and W is a multiple of 16.
     struct Combine {
         d: usize,
         w: usize,
@@ -1024,10 +1025,9 @@ mod avx2 {
     /// evict the slice's input and vertical result from the caches. All blocks' 4 rows are
     /// combined before any is stored, so that each line's two halves go out back to back:
     /// stored block by block, every line had three other lines' streaming stores between its
-    /// halves, and
-    /// at W = 256 (rows 1 KB apart) the combine took 3× as long per column as at W = 240
-    /// (Zen 3, one thread: [1,16,48,64,256] 0.84 of the time, calls interleaved; other widths
-    /// and two threads, where both cores' stores share the memory bus, 0.96–1.00).
+    /// halves, and at W = 256 (rows 1 KB apart) the combine took 3× as long per column as at
+    /// W = 240 (Zen 3, one thread: [1,16,48,64,256] 0.84 of the time, calls interleaved; on
+    /// two threads and at other widths 0.94–1.04, within the noise).
     #[inline(always)]
     unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usize) {
         let (d, w, wb) = (c.d, c.w, c.wb);
@@ -1100,7 +1100,6 @@ mod avx2 {
     ) {
         let (d, w, wb) = (b.d, b.w, b.wb);
         assert!(out.len() >= d * hw && (y0 + nr) * w <= hw && nr <= 8);
-        let (out_hw, out_y0) = (hw, y0);
         assert!(b.vert.len() >= (v0 + nr) * wb * d * 8);
         let vert = b.vert.as_ptr().add(v0 * wb * d * 8);
         // element (row i of the band, plane dd, pixel x) of the blocked vertical rows
@@ -1151,12 +1150,13 @@ mod avx2 {
         // Otherwise the band goes to `b.staged` ([D][8][W]: planes 8·W apart, from row 0) and
         // is streamed out below: with plain stores into `out` every line of it was first read
         // for ownership, and the kernel took 6–11% longer (Zen 3, one thread, W = 120, 175,
-        // 311, 312, calls interleaved; two threads 3–9%).
+        // 311, 312, calls interleaved; two threads 3–9%). `dst`, `dst_hw`, `dst_y0`: where
+        // the combine writes row y0 of plane 0, the plane stride and the first row there.
         let stream = w % 16 == 0 && (op as usize).is_multiple_of(64);
         if !stream && b.staged.len() < d * 8 * w {
             b.staged = Aligned::zeroed(d * 8 * w);
         }
-        let (op, hw, y0) = if stream {
+        let (dst, dst_hw, dst_y0) = if stream {
             (op, hw, y0)
         } else {
             (b.staged.as_mut_ptr(), 8 * w, 0)
@@ -1169,14 +1169,14 @@ mod avx2 {
             d,
             w,
             wb,
-            hw,
-            y0,
+            hw: dst_hw,
+            y0: dst_y0,
             nr,
             vert,
             right: ring,
             ring_cols,
             left: lh,
-            out: op,
+            out: dst,
             stream,
         };
         let mut m = first_col(xh, ring, LEFT_STRIDE, d, &wts(&b.wr, 0));
@@ -1212,14 +1212,15 @@ mod avx2 {
                     let ud = *vert.add(blk(i, dd, xx));
                     let rv = *ring.add(slot(xx) + dd * LEFT_STRIDE + i);
                     let lv = *lh.add(lcol(xx) + dd * LEFT_STRIDE + i);
-                    *op.add(dd * hw + (y0 + i) * w + xx) = keep_max(keep_max(ud, rv), lv);
+                    let o = dst.add(dd * dst_hw + (dst_y0 + i) * w + xx);
+                    *o = keep_max(keep_max(ud, rv), lv);
                 }
             }
         }
         if !stream {
             for dd in 0..d {
                 // the band's nr rows of plane dd are one run of `out`
-                let at = dd * out_hw + out_y0 * w;
+                let at = dd * hw + y0 * w;
                 stream_run(&b.staged[dd * 8 * w..][..nr * w], &mut out[at..at + nr * w]);
             }
         }
