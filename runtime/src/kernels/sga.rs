@@ -410,7 +410,7 @@ mod avx2 {
         /// a row of zeros standing in for the rows below the image in a partial band
         zero: Aligned,
         /// the band's output ([D][8][W]) when it cannot be streamed into `out` as it is
-        /// combined (see [`hband`]); empty until it is first needed
+        /// combined (see [`hband`]); made by the first band that needs it
         staged: Aligned,
     }
 
@@ -452,7 +452,7 @@ mod avx2 {
                 wr: z(wb * 5 * 64),
                 wl: z(wb * 5 * 64),
                 zero: z(w.max(8)),
-                staged: z(if w.is_multiple_of(16) { 0 } else { d * 8 * w }),
+                staged: z(0),
             }
         }
     }
