@@ -4,7 +4,7 @@
 # (the portable scalar paths against the reference kernels, bit for bit where the contract says
 # so) and every op fixture under tract, run under qemu-aarch64. With --model, also the demo's
 # GCNet on the Motorcycle pair (about 10 minutes under qemu) on tract, scored against the same
-# model's disparity map from the native build.
+# model's disparity map from the native build (it fails above 0.01 px mean or any pixel > 1 px).
 #
 # Not part of CI: it needs rustup's aarch64 standard library and Debian's cross gcc (tract
 # assembles its ARM kernels with it) and qemu-user, which it installs where they are missing.
@@ -16,7 +16,8 @@ REF=${DAFC_REFERENCE:-../shared/reference}
 step() { printf '\n==> %s\n' "$*" >&2; }
 
 step "tools: rustup target $T, aarch64-linux-gnu-gcc, qemu-aarch64"
-rustup target list --installed | grep -qx "$T" || rustup target add "$T"
+# (grep without -q reads all of rustup's output: no broken pipe under pipefail)
+rustup target list --installed | grep -x "$T" >/dev/null || rustup target add "$T"
 need=()
 command -v aarch64-linux-gnu-gcc >/dev/null || need+=(gcc-aarch64-linux-gnu)
 command -v qemu-aarch64 >/dev/null || need+=(qemu-user)
@@ -51,7 +52,17 @@ if [ "${1:-}" = --model ]; then
   cmp "$out/gcnet.onnx" "$out/gcnet_arm.onnx"
   echo "the aarch64 export is byte for byte the native one"
   $native run "$out/gcnet.onnx" "${pair[@]}" --runtime tract -o "$out/native.pfm"
-  # the native map as the "ground truth": the end-point error is the mean |aarch64 − native|
-  $arm run "$out/gcnet.onnx" "${pair[@]}" --runtime tract -o "$out/arm.pfm" --gt "$out/native.pfm"
+  # the native map as the "ground truth": the end-point error is the mean |aarch64 − native|;
+  # the two runs must agree to 0.01 px on average and nowhere by more than 1 px
+  report=$($arm run "$out/gcnet.onnx" "${pair[@]}" --runtime tract -o "$out/arm.pfm" \
+    --gt "$out/native.pfm")
+  printf '%s\n' "$report"
+  score=$(grep 'vs ground truth' <<<"$report")
+  epe=$(sed -E 's/.*EPE ([0-9.]+) px.*/\1/' <<<"$score")
+  bad1=$(sed -E 's/.*>1 px ([0-9.]+)%.*/\1/' <<<"$score")
+  awk -v e="$epe" -v b="$bad1" 'BEGIN { exit !(e <= 0.01 && b == 0) }' || {
+    echo "aarch64 and native disparity maps disagree: EPE $epe px, >1 px $bad1%" >&2
+    exit 1
+  }
 fi
 echo "aarch64: all checks passed"
