@@ -12,6 +12,10 @@
 //! **SIMD.** Tiles of 8 pixels × 8 disparities, two at a time along a diagonal, where their
 //! right-image vectors coincide ([`tiles_avx2`]): 0.75 loads per FMA. The channel sum runs in
 //! order (FMA). Planes d ≥ W and the triangle x < d are written as zeros.
+//! **Portable path** (no AVX2, or forced; what aarch64 runs): tiles of 8 pixels × 4
+//! disparities over the same blocks, as `[f32; 8]` lanes that LLVM turns into SSE2 or NEON
+//! vectors ([`tiles_portable`]), with the same bits as pixel by pixel (channels H·W apart):
+//! [1,128,64,128] D48 on 2 threads of a Zen 3 VM 66.6 → 4.4 ms (`cargo bench`).
 
 use super::pool::{self, SharedOut};
 use super::simd;
@@ -53,9 +57,7 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                     simd::prefetch(&l[s2..s2 + w]);
                 }
                 rp[ci * stride + pad..ci * stride + pad + w].copy_from_slice(&r[src..src + w]);
-                // (only the AVX2 kernel reads the blocks; the scalar path reads `l` itself)
-                let blocked = if avx { w / 8 * 8 } else { 0 };
-                for (xb, l8) in l[src..src + blocked].chunks_exact(8).enumerate() {
+                for (xb, l8) in l[src..src + w / 8 * 8].chunks_exact(8).enumerate() {
                     lp[xb * lblock + ci * 8..][..8].copy_from_slice(l8);
                 }
             }
@@ -81,8 +83,13 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
                 // SAFETY: AVX2+FMA present; the callee asserts the bounds of every access.
                 x0 = unsafe { tiles_avx2(&g, lp, rp, &mut rows[..full]) };
             }
-            scalar(&g, lrow, rp, 0, x0, &mut rows[..full]);
-            scalar(&g, lrow, rp, full, 0, &mut rows[full..]);
+            if avx {
+                scalar(&g, lrow, rp, 0, x0, &mut rows[..full]);
+                scalar(&g, lrow, rp, full, 0, &mut rows[full..]);
+            } else {
+                x0 = tiles_portable(&g, lp, rp, &mut rows);
+                scalar(&g, lrow, rp, 0, x0, &mut rows);
+            }
             for (d, o) in rows.iter_mut().enumerate() {
                 o[..d.min(w)].fill(0.0);
             }
@@ -117,6 +124,45 @@ fn scalar(g: &Geom, lrow: &[f32], rp: &[f32], d0: usize, x0: usize, rows: &mut [
             o[x] = acc;
         }
     }
+}
+
+/// Disparities per tile of the portable path: 4 × 8 accumulators (8 SSE2 or NEON registers).
+const PD: usize = 4;
+
+/// The portable path's vector pixels (the first W/8·8) of `rows` (disparities 0 ..): tiles of
+/// 8 pixels × [`PD`] disparities as `[f32; 8]` lanes, which LLVM turns into SSE2 or NEON
+/// vectors (two per lane array); per channel one left block feeds PD products. Separate
+/// multiplies and adds (the portable path has no FMA). Returns the first pixel not done.
+fn tiles_portable(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> usize {
+    let w8 = g.w / 8 * 8;
+    for b in 0..w8 / 8 {
+        let lblk = &lp[b * g.lblock..b * g.lblock + g.c * 8];
+        for d0 in (0..rows.len()).step_by(PD) {
+            // tiles wholly in the zero triangle x < d
+            if 8 * b + 7 < d0 {
+                continue;
+            }
+            let nd = PD.min(rows.len() - d0);
+            let mut acc = [[0.0f32; 8]; PD];
+            for (ci, lv) in lblk.chunks_exact(8).enumerate() {
+                // pixel 8b at disparity d0 + i reads the padded right row at pad + 8b − d0 − i
+                // (≥ 0 for i < nd: d0 + i < pad); lanes i ≥ nd read a clamped index and are
+                // not stored
+                let base = ci * g.stride + g.pad + 8 * b;
+                for (i, a) in acc.iter_mut().enumerate() {
+                    let ri = base.saturating_sub(d0 + i);
+                    let rv = &rp[ri..ri + 8];
+                    for l in 0..8 {
+                        a[l] += lv[l] * rv[l];
+                    }
+                }
+            }
+            for (i, a) in acc.iter().take(nd).enumerate() {
+                rows[d0 + i][8 * b..8 * b + 8].copy_from_slice(a);
+            }
+        }
+    }
+    w8
 }
 
 /// The vector pixels (the first W/8·8) of `rows` (disparities 0 .., a whole number of blocks
