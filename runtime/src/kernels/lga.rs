@@ -24,6 +24,12 @@
 //! a time with those taps blended to the centre value ([`edge_chunk_avx2`]: one-by-one on the
 //! scalar path they took 13% of a GANet-sized run for 0.8% of its pixels); only segments
 //! narrower than a vector and radii above 2 are scalar.
+//!
+//! **Portable path** (no AVX2, or forced; what aarch64 runs): the same chunks of 8 pixels, one
+//! row at a time, over `[f32; 8]` lanes that LLVM turns into SSE2 or NEON vectors
+//! ([`chunks_lanes`]); the row ends pixel by pixel ([`element`]). The same bits as pixel by
+//! pixel throughout, which took 5.17 s for GANet's LGA ×2 on 2 threads of a Zen 3 VM (0.40 s
+//! this way, `cargo bench`).
 
 use super::pool::{self, SharedOut};
 use super::simd;
@@ -213,7 +219,105 @@ fn row_segment(
             }
         };
     }
+    if !avx && hi > lo {
+        vec_end = match 2 * g.r + 1 {
+            1 => chunks_portable::<1>(g, x, f, d0, y, lo, hi, x0, outs),
+            3 => chunks_portable::<3>(g, x, f, d0, y, lo, hi, x0, outs),
+            5 => chunks_portable::<5>(g, x, f, d0, y, lo, hi, x0, outs),
+            _ => lo,
+        };
+    }
     edges(g, x, f, d0, y, x0, [(x0, lo), (vec_end, x1)], outs, avx);
+}
+
+/// [`chunks_lanes`] for all disparities of `outs`: a full group at once, a partial one by one.
+#[allow(clippy::too_many_arguments)]
+fn chunks_portable<const S: usize>(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    lo: usize,
+    hi: usize,
+    x0: usize,
+    outs: &mut [&mut [f32]],
+) -> usize {
+    if outs.len() == DGROUP {
+        return chunks_lanes::<DGROUP, S>(g, x, f, d0, y, lo, hi, x0, outs);
+    }
+    let mut end = lo;
+    for (i, o) in outs.iter_mut().enumerate() {
+        end = chunks_lanes::<1, S>(g, x, f, d0 + i, y, lo, hi, x0, std::slice::from_mut(o));
+    }
+    end
+}
+
+/// The portable path's chunks of 8 pixels in `[lo, hi)` for the `G` disparities `d0 ..`, as
+/// [`chunks_avx2`] walks them, over `[f32; 8]` lanes that LLVM turns into SSE2 or NEON vectors:
+/// each filter load feeds the G disparities, a separate multiply and add per tap in the
+/// reference order, so the results are bit-identical to [`element`]. Returns the first pixel
+/// not done.
+#[allow(clippy::too_many_arguments)]
+fn chunks_lanes<const G: usize, const S: usize>(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    lo: usize,
+    hi: usize,
+    x0: usize,
+    outs: &mut [&mut [f32]],
+) -> usize {
+    let (hw, w, r) = (g.h * g.w, g.w, g.r);
+    assert!(2 * r + 1 == S && S <= 5 && f.x0 == x0 && lo >= r && lo >= x0 && hi + r <= w);
+    assert!(outs.len() == G && d0 + G <= g.d);
+    let n8 = (hi - lo) / 8;
+    let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
+    // where each tap row (od, dy) reads per disparity, and with which step per dx (see
+    // chunks_avx2)
+    let mut off = [[0usize; G]; 15];
+    let mut step = [[0usize; G]; 15];
+    for od in 0..3 {
+        for dy in 0..S {
+            let t = od * S + dy;
+            let yy = (y + dy).wrapping_sub(r);
+            for i in 0..G {
+                let dz = (d0 + i + od).wrapping_sub(1);
+                if dz < g.d && yy < g.h {
+                    (off[t][i], step[t][i]) = (dz * hw + yy * w - r, 1);
+                } else {
+                    (off[t][i], step[t][i]) = ((d0 + i) * hw + y * w, 0);
+                }
+            }
+        }
+    }
+    for c in 0..n8 + last as usize {
+        let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
+        let mut acc = [[0.0f32; 8]; G];
+        for t in 0..3 * S {
+            let fb = t * S * TAP_STRIDE + xi - x0;
+            for dx in 0..S {
+                let fv = &f.buf[fb + dx * TAP_STRIDE..][..8];
+                for (i, a) in acc.iter_mut().enumerate() {
+                    let q = off[t][i] + xi + dx * step[t][i];
+                    let v = &x[q..q + 8];
+                    for l in 0..8 {
+                        a[l] += v[l] * fv[l];
+                    }
+                }
+            }
+        }
+        for (o, a) in outs.iter_mut().zip(&acc) {
+            o[xi - x0..xi - x0 + 8].copy_from_slice(a);
+        }
+    }
+    if n8 > 0 {
+        hi
+    } else {
+        lo
+    }
 }
 
 /// Whether rows y and y + 1 of the disparities `d0 .. d0 + dg` can run [`pair_segment`]: a full
