@@ -101,7 +101,14 @@ impl Geo {
                         }
                         continue;
                     }
-                    tile_scalar(wrow, b, kv, a, s, rows);
+                    match rows {
+                        6 => tile_portable::<6>(wrow, b, kv, a, s),
+                        5 => tile_portable::<5>(wrow, b, kv, a, s),
+                        4 => tile_portable::<4>(wrow, b, kv, a, s),
+                        3 => tile_portable::<3>(wrow, b, kv, a, s),
+                        2 => tile_portable::<2>(wrow, b, kv, a, s),
+                        _ => tile_portable::<1>(wrow, b, kv, a, s),
+                    }
                 }
             }
         }
@@ -122,24 +129,33 @@ struct Strides {
     dil: usize,
 }
 
-/// Portable MR × NR tile (separate mul and add: `mul_add` is a libm call on x86 without FMA).
-fn tile_scalar(w: &[f32], b: &[f32], kv: &[f32], acc: &mut [f32], s: Strides, rows: usize) {
+/// The portable ROWS × NR tile (no AVX2, or forced; what aarch64 runs), in two halves of 8
+/// pixels: ROWS × 8 sums (12 SSE2 registers at 6 rows, which the 16 registers hold with the
+/// input lanes and a weight; NEON has 32) over `[f32; 8]` lanes that LLVM vectorises, each
+/// sum over the channels in order, then scaled by `K_j` into the accumulators. Separate
+/// multiply and add (`mul_add` is a libm call on x86 without FMA). All 16 pixels' 6 rows at
+/// once (24 SSE2 registers' worth) with the row count a run-time bound took 2.6× as long (PAC
+/// 5-D [1,64,48,64,128] k5 d2 on 2 threads of a Zen 3 VM: 3.69 → 1.43 s, `cargo bench`).
+fn tile_portable<const ROWS: usize>(w: &[f32], b: &[f32], kv: &[f32], acc: &mut [f32], s: Strides) {
     for kx in 0..s.k {
-        let mut t = [[0.0f32; NR]; MR];
-        for c in 0..s.cin {
-            let bv = &b[c * s.xs + kx * s.dil..c * s.xs + kx * s.dil + NR];
-            for (m, tm) in t.iter_mut().enumerate().take(rows) {
-                let wv = w[(kx * s.cin + c) * MR + m];
-                for (ti, &bi) in tm.iter_mut().zip(bv) {
-                    *ti += wv * bi;
+        let wk = &w[kx * s.cin * MR..(kx + 1) * s.cin * MR];
+        let kr = &kv[kx * s.wk..kx * s.wk + NR];
+        for half in [0, 8] {
+            let mut t = [[0.0f32; 8]; ROWS];
+            for (c, wc) in wk.chunks_exact(MR).enumerate() {
+                let o = c * s.xs + kx * s.dil + half;
+                let bv = &b[o..o + 8];
+                for (tm, &wv) in t.iter_mut().zip(wc) {
+                    for l in 0..8 {
+                        tm[l] += wv * bv[l];
+                    }
                 }
             }
-        }
-        let kr = &kv[kx * s.wk..kx * s.wk + NR];
-        for (m, tm) in t.iter().enumerate().take(rows) {
-            let a = &mut acc[m * s.acc..m * s.acc + NR];
-            for ((ai, &ti), &ki) in a.iter_mut().zip(tm).zip(kr) {
-                *ai += ki * ti;
+            for (m, tm) in t.iter().enumerate() {
+                let a = &mut acc[m * s.acc + half..m * s.acc + half + 8];
+                for l in 0..8 {
+                    a[l] += kr[half + l] * tm[l];
+                }
             }
         }
     }
