@@ -70,72 +70,21 @@ fn check_both_plans(case: &cases::Case) {
 }
 
 /// Signed zeros: the max term's first-index rule takes the sign of a zero maximum from the
-/// first plane that has one, which the AVX2 path's three max chains must reproduce. With the
-/// guidance (1, ±0, ±0, ±0, ±0) every element is its input plus signed zeros, so inputs of
-/// negative values and zeros of both signs give pixels whose maxima are zeros of both signs
-/// in any plane (the first plane included, or not).
+/// first plane that has one, which the AVX2 path's three max chains must reproduce (see
+/// [`cases::sga_signed_zero_cases`]).
 #[test]
 fn sga_signed_zeros_bit_exactly() {
-    let mut seed = 2100;
-    for d in [4, 7, 9, 17, 65] {
-        for (h, w) in [(9, 16), (17, 9)] {
-            let mut rng = Rng::new(seed);
-            let mut case = cases::sga_sized(&mut rng, seed, d, h, w);
-            let zero = |rng: &mut Rng| if rng.range(0, 1) == 0 { 0.0 } else { -0.0 };
-            let x = &mut case.inputs[0].as_mut().expect("SGA has all inputs").1;
-            for e in x.iter_mut() {
-                *e = match rng.range(0, 3) {
-                    0 => -0.25 - rng.range(0, 8) as f32,
-                    _ => zero(&mut rng),
-                };
-            }
-            for k in 1..=4 {
-                let g = &mut case.inputs[k].as_mut().expect("SGA has all inputs").1;
-                for (i, e) in g.iter_mut().enumerate() {
-                    // [N, C, 5, H, W]: plane j of the five is (i / (H·W)) mod 5
-                    *e = if (i / (h * w)) % 5 == 0 {
-                        1.0
-                    } else {
-                        zero(&mut rng)
-                    };
-                }
-            }
-            case.label += " signed zeros";
-            check_both_plans(&case);
-            seed += 1;
-        }
+    for case in cases::sga_signed_zero_cases() {
+        check_both_plans(&case);
     }
 }
 
-/// SGA's NaN rules (the max term's first-index argmax, the combine's strict `<`): a few NaNs
-/// and infinities in the input or the guidance spread along all four scans, so that the
-/// combine meets every mix of NaN and finite directions.
+/// SGA's NaN rules (the max term's first-index argmax, the combine's strict `<`), see
+/// [`cases::sga_poison_cases`].
 #[test]
 fn sga_nan_and_inf_bit_exactly() {
-    let mut seed = 1700;
-    for d in [1, 7, 16, 17] {
-        for (h, w) in [(5, 9), (9, 16), (17, 32), (3, 40)] {
-            for poison in 0..4 {
-                let mut rng = Rng::new(seed);
-                let mut case = cases::sga_sized(&mut rng, seed, d, h, w);
-                // poison 0, 1: the input; 2: a guidance; 3: both
-                let targets: &[usize] = match poison {
-                    0 | 1 => &[0],
-                    2 => &[1 + rng.range(0, 3)],
-                    _ => &[0, 1 + rng.range(0, 3)],
-                };
-                for &t in targets {
-                    let v = &mut case.inputs[t].as_mut().expect("SGA has all inputs").1;
-                    for k in 0..1 + rng.range(0, 2) {
-                        let at = rng.range(0, v.len() - 1);
-                        v[at] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][(k + poison) % 3];
-                    }
-                }
-                case.label += &format!(" poison {poison}");
-                case.check();
-                seed += 1;
-            }
-        }
+    for case in cases::sga_poison_cases() {
+        case.check();
     }
 }
 

@@ -3,12 +3,20 @@
 
 mod kernels_support;
 use dafc_runtime::kernels::simd::force_scalar;
-use kernels_support::cases::{run_many, ALL};
+use kernels_support::cases::{self, run_many, ALL};
 
 #[test]
 fn scalar_paths_match_reference() {
     force_scalar(true);
     for (i, (_, gen)) in ALL.iter().enumerate() {
         run_many(*gen, 10_000 + 100 * i as u64, 25);
+    }
+    // the max term's NaN and signed-zero rules, which the portable horizontal step takes in
+    // interleaved running maxima
+    for case in cases::sga_signed_zero_cases()
+        .into_iter()
+        .chain(cases::sga_poison_cases())
+    {
+        case.check();
     }
 }

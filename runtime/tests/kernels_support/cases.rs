@@ -276,6 +276,76 @@ pub const ALL: [(&str, Generator); 8] = [
     ("pac_wide", pac_wide),
 ];
 
+/// Signed zeros for SGA: the max term's first-index rule takes the sign of a zero maximum from
+/// the first plane that has one. With the guidance (1, ±0, ±0, ±0, ±0) every element is its
+/// input plus signed zeros, so inputs of negative values and zeros of both signs give pixels
+/// whose maxima are zeros of both signs in any plane (the first plane included, or not).
+pub fn sga_signed_zero_cases() -> Vec<Case> {
+    let mut seed = 2100;
+    let mut out = Vec::new();
+    for d in [4, 7, 9, 17, 65] {
+        for (h, w) in [(9, 16), (17, 9)] {
+            let mut rng = Rng::new(seed);
+            let mut case = sga_sized(&mut rng, seed, d, h, w);
+            let zero = |rng: &mut Rng| if rng.range(0, 1) == 0 { 0.0 } else { -0.0 };
+            let x = &mut case.inputs[0].as_mut().expect("SGA has all inputs").1;
+            for e in x.iter_mut() {
+                *e = match rng.range(0, 3) {
+                    0 => -0.25 - rng.range(0, 8) as f32,
+                    _ => zero(&mut rng),
+                };
+            }
+            for k in 1..=4 {
+                let g = &mut case.inputs[k].as_mut().expect("SGA has all inputs").1;
+                for (i, e) in g.iter_mut().enumerate() {
+                    // [N, C, 5, H, W]: plane j of the five is (i / (H·W)) mod 5
+                    *e = if (i / (h * w)) % 5 == 0 {
+                        1.0
+                    } else {
+                        zero(&mut rng)
+                    };
+                }
+            }
+            case.label += " signed zeros";
+            out.push(case);
+            seed += 1;
+        }
+    }
+    out
+}
+
+/// SGA with a few NaNs and infinities in the input or the guidance, which spread along all
+/// four scans, so that the max term and the combine meet every mix of NaN and finite values.
+pub fn sga_poison_cases() -> Vec<Case> {
+    let mut seed = 1700;
+    let mut out = Vec::new();
+    for d in [1, 7, 16, 17, 48] {
+        for (h, w) in [(5, 9), (9, 16), (17, 32), (3, 40)] {
+            for poison in 0..4 {
+                let mut rng = Rng::new(seed);
+                let mut case = sga_sized(&mut rng, seed, d, h, w);
+                // poison 0, 1: the input; 2: a guidance; 3: both
+                let targets: &[usize] = match poison {
+                    0 | 1 => &[0],
+                    2 => &[1 + rng.range(0, 3)],
+                    _ => &[0, 1 + rng.range(0, 3)],
+                };
+                for &t in targets {
+                    let v = &mut case.inputs[t].as_mut().expect("SGA has all inputs").1;
+                    for k in 0..1 + rng.range(0, 2) {
+                        let at = rng.range(0, v.len() - 1);
+                        v[at] = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY][(k + poison) % 3];
+                    }
+                }
+                case.label += &format!(" poison {poison}");
+                out.push(case);
+                seed += 1;
+            }
+        }
+    }
+    out
+}
+
 /// Run `count` random cases of generator `gen`, seeds `base..base+count`.
 pub fn run_many(gen: Generator, base: u64, count: u64) {
     for seed in base..base + count {
