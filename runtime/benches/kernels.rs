@@ -20,7 +20,9 @@
 //! runs just before each kernel, and a further column sets each kernel against the better of
 //! the probes on either side of it: the same machine state as the kernel's own samples,
 //! where the run's before and after probes can be an hour and a neighbour's load apart.
-//! A second table compares SGA's two plans for its down scan (`sga::Plan`), each forced.
+//! A second table times the portable path (`simd::force_scalar`: what aarch64 and x86 CPUs
+//! without AVX2 run) at the same shapes, against the reference and the AVX2 path; a third
+//! compares SGA's two plans for its down scan (`sga::Plan`), each forced.
 
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
@@ -34,7 +36,7 @@ mod roofline;
 use bench_support::{best, measure, median};
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
-use dafc_runtime::kernels::{run_into, sga, Threads};
+use dafc_runtime::kernels::{run_into, sga, simd::force_scalar, Threads};
 use std::time::Duration;
 use support::{attrs, l1_normalise, op, random, segments, Input, Rng};
 
@@ -391,6 +393,12 @@ fn main() {
         measure(&mut c, b.name, "optimized_2t", false, || {
             run_into(&b.op, &fv, out, Threads(2)).unwrap()
         });
+        // the portable path (what aarch64 and x86 without AVX2 run), forced on this machine
+        force_scalar(true);
+        measure(&mut c, b.name, "portable_2t", true, || {
+            run_into(&b.op, &fv, out, Threads(2)).unwrap()
+        });
+        force_scalar(false);
         if matches!(b.op, DafOp::SemiGlobalAggregation(_)) {
             // the AVX2 path's two plans for the down scan, forced (the row above lets it choose)
             let x = fv[0].expect("SGA has all inputs");
@@ -485,6 +493,20 @@ fn main() {
         println!(
             "- {}: {:.1} / {:.1} / {:.1} / {:.1}",
             b.name, p[0], p[1], p[2], p[3]
+        );
+    }
+    println!("\n| kernel, 2 threads | portable path (ms) | × reference | AVX2 path × portable |");
+    println!("|---|---:|---:|---:|");
+    for b in &all {
+        let p = median(&format!("{}/portable_2t", b.name));
+        let t = median(&format!("{}/optimized_2t", b.name));
+        let r = median(&format!("{}/reference", b.name)) * b.scale;
+        println!(
+            "| {} | {:.2} | {:.1}x | {:.1}x |",
+            b.name,
+            p * 1e3,
+            r / p,
+            p / t
         );
     }
     println!("\n| SGA kernel, 2 threads | as run (ms) | stored (ms) | recomputed (ms) | recomputed / stored |");
