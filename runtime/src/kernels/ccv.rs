@@ -25,6 +25,8 @@ struct Plane<'a> {
     shift: usize,
 }
 
+// (what the streaming writer needs; the portable path copies whole rows)
+#[cfg(target_arch = "x86_64")]
 impl Plane<'_> {
     /// Output element (y, x) of the plane.
     #[inline(always)]
@@ -99,10 +101,12 @@ pub fn run(
                 return;
             }
             let _ = stream;
+            // row by row: the zero columns, then one copy of the shifted source row
+            let z = p.zeros.min(w);
             for (y, row) in o.chunks_mut(w).enumerate() {
-                for (x, v) in row.iter_mut().enumerate() {
-                    *v = p.get(y, x);
-                }
+                let s0 = y * w + z - p.shift;
+                row[..z].fill(0.0);
+                row[z..].copy_from_slice(&p.src[s0..s0 + w - z]);
             }
         },
     );
