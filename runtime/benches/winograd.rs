@@ -13,14 +13,15 @@
 //! Without `--bench` (`cargo test --benches`) only a tiny smoke shape runs.
 //!
 //! Each shape also prints the largest difference between the two outputs (a sanity check on
-//! real sizes; the kernel's tests compare with an f64 oracle).
+//! real sizes; the kernel's tests compare with an f64 oracle), and the kernel's portable path
+//! (forced: what aarch64 and x86 CPUs without AVX2 run) against tract's convolution.
 
 mod bench_support;
 
 use bench_support::{initializer, ints, measure, median, one_node_model, values};
 use criterion::Criterion;
 use dafc_runtime::kernels::winograd::{WinogradConv2d, WinogradConv3d};
-use dafc_runtime::kernels::Threads;
+use dafc_runtime::kernels::{simd::force_scalar, Threads};
 use std::sync::Arc;
 use std::time::Duration;
 use tract_linalg::multithread::{multithread_tract_scope, Executor};
@@ -208,18 +209,25 @@ fn main() {
         measure(&mut c, s.name, "tract_conv_2t", true, || {
             std::hint::black_box(run_tract());
         });
+        // the portable path (what aarch64 runs in place of tract's NEON convolution), forced
+        force_scalar(true);
+        measure(&mut c, s.name, "dafc_winograd_portable_2t", true, || {
+            conv.run(&xs, &x, &mut out)
+        });
+        force_scalar(false);
     }
     c.final_summary();
     println!("\nFMA peak used for %: {peak:.0} GFLOP/s (DAFC_PEAK_GFLOPS); effective = 2·taps·cin·cout flops per output / time");
-    println!("| shape (n=1) | dafc Winograd 2t (ms) | tract Conv 2t (ms) | tract / dafc | dafc eff. GFLOP/s | % of peak | tract GFLOP/s | max |dafc − tract| (max |y|) |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---|");
+    println!("| shape (n=1) | dafc Winograd 2t (ms) | tract Conv 2t (ms) | tract / dafc | dafc eff. GFLOP/s | % of peak | tract GFLOP/s | max |dafc − tract| (max |y|) | dafc portable 2t (ms) | tract / portable |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---:|");
     for (s, (diff, py)) in shapes.iter().zip(&diffs) {
         let t = median(&format!("{}/dafc_winograd_2t", s.name));
         let r = median(&format!("{}/tract_conv_2t", s.name));
+        let p = median(&format!("{}/dafc_winograd_portable_2t", s.name));
         let vox: usize = s.spatial().iter().product();
         let flops = 2.0 * s.taps() as f64 * (s.cin * s.cout * vox) as f64;
         println!(
-            "| {} | {:.1} | {:.1} | {:.2}x | {:.1} | {:.0}% | {:.1} | {:.1e} ({:.1}) |",
+            "| {} | {:.1} | {:.1} | {:.2}x | {:.1} | {:.0}% | {:.1} | {:.1e} ({:.1}) | {:.1} | {:.2}x |",
             s.name,
             t * 1e3,
             r * 1e3,
@@ -228,7 +236,9 @@ fn main() {
             100.0 * flops / t / 1e9 / peak,
             flops / r / 1e9,
             diff,
-            py
+            py,
+            p * 1e3,
+            r / p
         );
     }
 }
