@@ -123,7 +123,15 @@ pub(super) fn block(
                     }
                     continue;
                 }
-                tile_scalar(u, &v[t0..], ts, cin, m, rows, nr);
+                let v = &v[t0..];
+                match rows {
+                    6 => tile_portable::<6>(u, v, ts, cin, m, nr),
+                    5 => tile_portable::<5>(u, v, ts, cin, m, nr),
+                    4 => tile_portable::<4>(u, v, ts, cin, m, nr),
+                    3 => tile_portable::<3>(u, v, ts, cin, m, nr),
+                    2 => tile_portable::<2>(u, v, ts, cin, m, nr),
+                    _ => tile_portable::<1>(u, v, ts, cin, m, nr),
+                }
             }
         }
     }
@@ -215,20 +223,32 @@ unsafe fn tile_avx512<const ROWS: usize, const NZ: usize>(
     }
 }
 
-/// Portable MR × nr tile (separate mul and add: `mul_add` is a libm call on x86 without FMA).
-fn tile_scalar(u: &[f32], v: &[f32], ts: usize, cin: usize, m: &mut [f32], rows: usize, nr: usize) {
-    let mut acc = [[0.0f32; NR]; MR];
-    for c in 0..cin {
-        let vc = &v[c * ts..c * ts + nr];
-        for (i, a) in acc.iter_mut().enumerate() {
-            let w = u[c * MR + i];
-            for (ai, &x) in a.iter_mut().zip(vc) {
-                *ai += w * x;
+/// The portable ROWS × nr tile (no AVX2, or forced; what aarch64 runs), 8 tiles at a time:
+/// ROWS × 8 sums (12 SSE2 registers at 6 rows; NEON has 32) over `[f32; 8]` lanes that LLVM
+/// vectorises, each over the input channels in order. Separate multiply and add (`mul_add`
+/// is a libm call on x86 without FMA). All 16 tiles' 6 rows at once (24 SSE2 registers'
+/// worth) with the row count a run-time bound took 1.8× as long (see the `winograd` bench).
+fn tile_portable<const ROWS: usize>(
+    u: &[f32],
+    v: &[f32],
+    ts: usize,
+    cin: usize,
+    m: &mut [f32],
+    nr: usize,
+) {
+    for l0 in (0..nr).step_by(8) {
+        let mut acc = [[0.0f32; 8]; ROWS];
+        for (c, uc) in u.chunks_exact(MR).take(cin).enumerate() {
+            let vc = &v[c * ts + l0..c * ts + l0 + 8];
+            for (a, &w) in acc.iter_mut().zip(uc) {
+                for l in 0..8 {
+                    a[l] += w * vc[l];
+                }
             }
         }
-    }
-    for (i, a) in acc.iter().enumerate().take(rows) {
-        m[i * ts..i * ts + nr].copy_from_slice(&a[..nr]);
+        for (i, a) in acc.iter().enumerate() {
+            m[i * ts + l0..i * ts + l0 + 8].copy_from_slice(a);
+        }
     }
 }
 
