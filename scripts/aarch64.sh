@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # dafc on 64-bit ARM (aarch64-unknown-linux-gnu, e.g. an edge board), checked from an x86-64
 # machine: the whole workspace (every target) type-checked for aarch64, then the kernel tests
-# (the portable scalar paths against the reference kernels, bit for bit where the contract says
-# so) and every op fixture under tract, run under qemu-aarch64. With --model, also the demo's
-# GCNet on the Motorcycle pair (about 10 minutes under qemu) on tract, scored against the same
-# model's disparity map from the native build (it fails above 0.01 px mean or any pixel > 1 px).
+# (the portable paths against the reference kernels, bit for bit where the contract says so, and
+# the Winograd and deconvolution kernels' unit tests) and every op fixture under tract, run under
+# qemu-aarch64. With --model, also the demo's GCNet on the Motorcycle pair (about 10 minutes
+# under qemu) on tract, scored against the same model's disparity map from the native build (it
+# fails above 0.01 px mean or any pixel > 1 px).
 #
 # Not part of CI: it needs rustup's aarch64 standard library and Debian's cross gcc (tract
 # assembles its ARM kernels with it) and qemu-user, which it installs where they are missing.
@@ -36,6 +37,9 @@ cargo check --workspace --all-targets --target "$T"
 step "kernel tests and op fixtures on tract, under qemu-aarch64"
 cargo test --release --target "$T" -p dafc-runtime \
   --test kernels_properties --test kernels_fixtures --test kernels_scalar
+# the Winograd and polyphase-deconvolution kernels' unit tests (their portable paths; the
+# library's other unit tests need onnxruntime)
+cargo test --release --target "$T" -p dafc-runtime --lib -- winograd deconv
 cargo test --release --target "$T" -p dafc-conformance --test ops_tract
 
 if [ "${1:-}" = --model ]; then
