@@ -230,6 +230,45 @@ fn row_segment(
     edges(g, x, f, d0, y, x0, [(x0, lo), (vec_end, x1)], outs, avx);
 }
 
+/// Where each of the 3·S tap rows (od, dy) of row y reads for each disparity of the group
+/// d0 .., relative to a chunk's start, and with which step per dx: 1 inside the volume, 0 (the
+/// centre value for every dx) outside. It does not depend on the chunk, so the vector kernels
+/// build it once per call.
+struct TapRows<const G: usize> {
+    off: [[usize; G]; 15],
+    step: [[usize; G]; 15],
+    /// every disparity's tap row t is inside the volume
+    all_inside: [bool; 15],
+}
+
+impl<const G: usize> TapRows<G> {
+    fn new(g: &Geometry, s: usize, d0: usize, y: usize) -> Self {
+        assert!(s <= 5 && s == 2 * g.r + 1);
+        let (hw, w, r) = (g.h * g.w, g.w, g.r);
+        let mut t = TapRows {
+            off: [[0; G]; 15],
+            step: [[0; G]; 15],
+            all_inside: [true; 15],
+        };
+        for od in 0..3 {
+            for dy in 0..s {
+                let row = od * s + dy;
+                let yy = (y + dy).wrapping_sub(r);
+                for i in 0..G {
+                    let dz = (d0 + i + od).wrapping_sub(1);
+                    if dz < g.d && yy < g.h {
+                        (t.off[row][i], t.step[row][i]) = (dz * hw + yy * w - r, 1);
+                    } else {
+                        t.off[row][i] = (d0 + i) * hw + y * w;
+                        t.all_inside[row] = false;
+                    }
+                }
+            }
+        }
+        t
+    }
+}
+
 /// [`chunks_lanes`] for all disparities of `outs`: a full group at once, a partial one by one.
 #[allow(clippy::too_many_arguments)]
 fn chunks_portable<const S: usize>(
@@ -270,29 +309,12 @@ fn chunks_lanes<const G: usize, const S: usize>(
     x0: usize,
     outs: &mut [&mut [f32]],
 ) -> usize {
-    let (hw, w, r) = (g.h * g.w, g.w, g.r);
+    let (w, r) = (g.w, g.r);
     assert!(2 * r + 1 == S && S <= 5 && f.x0 == x0 && lo >= r && lo >= x0 && hi + r <= w);
     assert!(outs.len() == G && d0 + G <= g.d);
     let n8 = (hi - lo) / 8;
     let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
-    // where each tap row (od, dy) reads per disparity, and with which step per dx (see
-    // chunks_avx2)
-    let mut off = [[0usize; G]; 15];
-    let mut step = [[0usize; G]; 15];
-    for od in 0..3 {
-        for dy in 0..S {
-            let t = od * S + dy;
-            let yy = (y + dy).wrapping_sub(r);
-            for i in 0..G {
-                let dz = (d0 + i + od).wrapping_sub(1);
-                if dz < g.d && yy < g.h {
-                    (off[t][i], step[t][i]) = (dz * hw + yy * w - r, 1);
-                } else {
-                    (off[t][i], step[t][i]) = ((d0 + i) * hw + y * w, 0);
-                }
-            }
-        }
-    }
+    let TapRows { off, step, .. } = TapRows::<G>::new(g, S, d0, y);
     for c in 0..n8 + last as usize {
         let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
         let mut acc = [[0.0f32; 8]; G];
@@ -606,29 +628,11 @@ unsafe fn chunks_avx2<const G: usize, const S: usize>(
     // left to the scalar path when hi − lo ≥ 8.
     let n8 = (hi - lo) / 8;
     let last = !(hi - lo).is_multiple_of(8) && n8 > 0;
-    // Where each of the 3·S tap rows (od, dy) reads for each disparity of the group, relative
-    // to the chunk start xi, and with which step per dx: 1 inside the volume, 0 (the centre
-    // value for every dx) outside. It does not depend on xi, so it is built once per call.
-    assert!(S <= 5);
-    let mut off = [[0usize; G]; 15];
-    let mut step = [[0usize; G]; 15];
-    let mut all_inside = [true; 15];
-    for od in 0..3 {
-        for dy in 0..S {
-            let t = od * S + dy;
-            let yy = (y + dy).wrapping_sub(r);
-            for i in 0..G {
-                let dz = (d0 + i + od).wrapping_sub(1);
-                if dz < g.d && yy < g.h {
-                    off[t][i] = dz * hw + yy * w - r;
-                    step[t][i] = 1;
-                } else {
-                    off[t][i] = (d0 + i) * hw + y * w;
-                    all_inside[t] = false;
-                }
-            }
-        }
-    }
+    let TapRows {
+        off,
+        step,
+        all_inside,
+    } = TapRows::<G>::new(g, S, d0, y);
     for c in 0..n8 + last as usize {
         let xi = if c < n8 { lo + 8 * c } else { hi - 8 };
         let mut acc = [_mm256_setzero_ps(); G];
