@@ -375,8 +375,9 @@ fn step(prev: &[f32], c: &[f32], wv: [f32; 5], out: &mut [f32]) {
 /// not zero; a zero result, whose sign depends on which zero comes first, is taken again in
 /// order.
 fn max_term(p: &[f32]) -> f32 {
+    let in_order = || p[1..].iter().fold(p[0], |m, &v| keep_max(m, v));
     if p[0].is_nan() || p.len() < 16 {
-        return p[1..].iter().fold(p[0], |m, &v| keep_max(m, v));
+        return in_order();
     }
     // −∞ lets every lane skip NaNs as the reference does after its first element
     let mut lanes = [f32::NEG_INFINITY; 8];
@@ -388,7 +389,7 @@ fn max_term(p: &[f32]) -> f32 {
     }
     let m = (lanes.iter().chain(blocks.remainder())).fold(p[0], |m, &v| keep_max(m, v));
     if m == 0.0 {
-        return p[1..].iter().fold(p[0], |m, &v| keep_max(m, v));
+        return in_order();
     }
     m
 }
