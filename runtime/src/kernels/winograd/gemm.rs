@@ -227,7 +227,7 @@ unsafe fn tile_avx512<const ROWS: usize, const NZ: usize>(
 /// ROWS × 8 sums (12 SSE2 registers at 6 rows; NEON has 32) over `[f32; 8]` lanes that LLVM
 /// vectorises, each over the input channels in order. Separate multiply and add (`mul_add`
 /// is a libm call on x86 without FMA). All 16 tiles' 6 rows at once (24 SSE2 registers'
-/// worth) with the row count a run-time bound took 1.8× as long (see the `winograd` bench).
+/// worth) with the row count a run-time bound took 1.6–2.2× as long (`winograd` bench).
 fn tile_portable<const ROWS: usize>(
     u: &[f32],
     v: &[f32],
