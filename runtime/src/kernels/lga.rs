@@ -20,10 +20,10 @@
 //! (`perf`: a third of the kernel's samples for a fifth of its work); the last of one od and
 //! the first of the next now run as one step ([`two_rows`]). Rows and disparities at the
 //! volume's edges (whose taps read the centre value) run one row at a time ([`chunks_avx2`]).
-//! The r pixels at each end of a row, whose horizontal taps leave the image, run 8 pixels at
-//! a time with those taps blended to the centre value ([`edge_chunk_avx2`]: one-by-one on the
-//! scalar path they took 13% of a GANet-sized run for 0.8% of its pixels); only segments
-//! narrower than a vector and radii above 2 are scalar.
+//! The first and last 8 pixels of a row, where horizontal taps leave the image, run as whole
+//! vectors with those taps blended to the centre value ([`edge_chunk_avx2`], [`vector_span`]:
+//! one-by-one on the scalar path they took 13% of a GANet-sized run for 0.8% of its pixels);
+//! only segments narrower than a vector and radii above 2 are scalar.
 //!
 //! **Portable path** (no AVX2, or forced; what aarch64 runs): the same chunks of 8 pixels, one
 //! row at a time, over `[f32; 8]` lanes that LLVM turns into SSE2 or NEON vectors
@@ -202,8 +202,7 @@ fn row_segment(
     avx: bool,
 ) {
     let x1 = x0 + outs[0].len();
-    // Vector chunks need all horizontal taps inside: x − r ≥ 0 and x + 7 + r < W.
-    let (lo, hi) = (g.r.max(x0).min(x1), (g.w - g.r.min(g.w)).min(x1));
+    let (lo, hi) = vector_span(g, x0, x1, avx);
     let mut vec_end = lo;
     #[cfg(target_arch = "x86_64")]
     if avx && hi > lo {
@@ -228,6 +227,23 @@ fn row_segment(
         };
     }
     edges(g, x, f, d0, y, x0, [(x0, lo), (vec_end, x1)], outs, avx);
+}
+
+/// The pixels [lo, hi) of the segment [x0, x1) that the vector chunks compute: all their
+/// horizontal taps inside the row (x − r ≥ 0 and x + 7 + r < W). On the AVX2 path the row
+/// ends left to the edge chunks are whole vectors (r rounded up to 8), so that each edge chunk
+/// computes 8 pixels, not r of them beside 8 − r that a vector chunk computes again: a row
+/// of 528 pixels runs 66 chunks instead of 68, and narrow rows (24–40 pixels) take 0.8 of the
+/// time (one thread, calls interleaved). The portable path's row ends run pixel by pixel, so
+/// there they stay r wide.
+fn vector_span(g: &Geometry, x0: usize, x1: usize, avx: bool) -> (usize, usize) {
+    let e = if avx && g.r <= 2 {
+        g.r.next_multiple_of(8)
+    } else {
+        g.r
+    };
+    let lo = e.max(x0).min(x1);
+    (lo, (g.w - e.min(g.w)).min(x1).max(lo))
 }
 
 /// Where each of the 3·S tap rows (od, dy) of row y reads for each disparity of the group
@@ -362,7 +378,7 @@ fn pair_segment(
 ) {
     let [o0, o1] = outs;
     let x1 = x0 + o0[0].len();
-    let (lo, hi) = (g.r.max(x0).min(x1), (g.w - g.r.min(g.w)).min(x1));
+    let (lo, hi) = vector_span(g, x0, x1, true);
     let mut vec_end = lo;
     #[cfg(target_arch = "x86_64")]
     if hi > lo {
@@ -391,7 +407,7 @@ fn pair_segment(
 }
 
 /// The pixels of row y in the `parts` ([a, b) ranges of the segment starting at x0) that the
-/// vector chunks leave: those within r of the row's ends, whose horizontal taps leave the
+/// vector chunks leave (see [`vector_span`]): the row's ends, where horizontal taps leave the
 /// image, for every disparity of `outs`. With AVX2 and a segment of at least 8 pixels they run
 /// [`edge_chunk_avx2`] (8 pixels at a time, the taps outside the row blended to the centre
 /// value); otherwise, and for windows wider than 5, [`element`] one by one.
@@ -414,22 +430,13 @@ fn edges(
         }
         #[cfg(target_arch = "x86_64")]
         // (the lane masks are 32-bit pixel indices)
-        if avx && x1 - x0 >= 8 && g.r <= 2 && g.w < i32::MAX as usize {
+        if avx && x1 - x0 >= 8 && (1..=2).contains(&g.r) && g.w < i32::MAX as usize {
             // chunks of 8 from a, the last one ending at b, all inside the segment
             let mut c = a;
             while c < b {
                 let (cx, keep) = (c.min(x1 - 8), c..b.min(c + 8));
                 // SAFETY: AVX2 present; [cx, cx + 8) lies in the segment and the row.
-                unsafe {
-                    if outs.len() == DGROUP {
-                        edge_chunk_avx2::<DGROUP>(g, x, f, d0, y, cx, keep, outs);
-                    } else {
-                        for (i, o) in outs.iter_mut().enumerate() {
-                            let o = std::slice::from_mut(o);
-                            edge_chunk_avx2::<1>(g, x, f, d0 + i, y, cx, keep.clone(), o);
-                        }
-                    }
-                }
+                unsafe { edge_chunks(g, x, f, d0, y, cx, keep, outs) };
                 c += 8;
             }
             continue;
@@ -443,18 +450,54 @@ fn edges(
     }
 }
 
+/// [`edge_chunk_avx2`] for all disparities of `outs`: a full group at once, a partial one by
+/// one (window widths 3 and 5; a radius of 0 has no row ends).
+///
+/// # Safety
+/// As [`edge_chunk_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn edge_chunks(
+    g: &Geometry,
+    x: &[f32],
+    f: &FRow,
+    d0: usize,
+    y: usize,
+    cx: usize,
+    keep: std::ops::Range<usize>,
+    outs: &mut [&mut [f32]],
+) {
+    match (outs.len() == DGROUP, 2 * g.r + 1) {
+        (true, 3) => edge_chunk_avx2::<DGROUP, 3>(g, x, f, d0, y, cx, keep, outs),
+        (true, 5) => edge_chunk_avx2::<DGROUP, 5>(g, x, f, d0, y, cx, keep, outs),
+        (_, s) => {
+            for (i, o) in outs.iter_mut().enumerate() {
+                let (o, keep) = (std::slice::from_mut(o), keep.clone());
+                match s {
+                    3 => edge_chunk_avx2::<1, 3>(g, x, f, d0 + i, y, cx, keep, o),
+                    5 => edge_chunk_avx2::<1, 5>(g, x, f, d0 + i, y, cx, keep, o),
+                    _ => unreachable!("edges() sends only radii 1 and 2 here"),
+                }
+            }
+        }
+    }
+}
+
 /// Pixels `keep` (within [cx, cx + 8)) of row y for the G disparities d0 .., exactly as
 /// [`element`]: the 8 pixels from cx as one vector per disparity (G independent accumulation
-/// chains, each in the reference order); the lanes whose tap leaves the row, like the tap rows
-/// outside the volume, take the pixel's centre value. `outs[i][p − f.x0]` is pixel p of
-/// disparity d0 + i.
+/// chains, each in the reference order, sharing each filter load); the lanes whose tap leaves
+/// the row take the pixel's centre value (a blend), and the tap rows outside the volume read
+/// it through [`TapRows`] (step 0 from the centre). The window width is a constant so that
+/// the tap loops unroll: with a run-time width and every tap address recomputed per load, an
+/// edge chunk took about three vector chunks' time (`perf`: a tenth of a GANet-sized run).
+/// `outs[i][p − f.x0]` is pixel p of disparity d0 + i.
 ///
 /// # Safety
 /// AVX2 present; [cx, cx + 8) inside the row and the segment of `f`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn edge_chunk_avx2<const G: usize>(
+unsafe fn edge_chunk_avx2<const G: usize, const S: usize>(
     g: &Geometry,
     x: &[f32],
     f: &FRow,
@@ -466,57 +509,44 @@ unsafe fn edge_chunk_avx2<const G: usize>(
 ) {
     use std::arch::x86_64::*;
     let (hw, w, r) = (g.h * g.w, g.w, g.r);
-    let s = 2 * r + 1;
-    assert!(x.len() == g.d * hw && f.buf.len() == 3 * s * s * TAP_STRIDE && s <= 5);
+    assert!(x.len() == g.d * hw && f.buf.len() == 3 * S * S * TAP_STRIDE && S == 2 * r + 1);
     assert!(cx + 8 <= w && cx >= f.x0 && cx + 8 - f.x0 <= SEGMENT && d0 + G <= g.d && y < g.h);
     assert!(outs.len() == G && keep.start >= cx && keep.end <= cx + 8);
     assert!(outs.iter().all(|o| keep.end - f.x0 <= o.len()));
+    let TapRows { off, step, .. } = TapRows::<G>::new(g, S, d0, y);
     let xp = x.as_ptr();
     let centre: [__m256; G] =
         std::array::from_fn(|i| _mm256_loadu_ps(xp.add((d0 + i) * hw + y * w + cx)));
-    // Per dx: which lanes' taps (pixel cx + l + dx − r) are inside the row.
     let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    let inside_row: [__m256i; 5] = std::array::from_fn(|dx| {
+    let inside_row: [__m256i; S] = std::array::from_fn(|dx| {
         let pix = _mm256_add_epi32(lane, _mm256_set1_epi32((cx + dx) as i32 - r as i32));
         _mm256_andnot_si256(
             _mm256_cmpgt_epi32(_mm256_setzero_si256(), pix),
             _mm256_cmpgt_epi32(_mm256_set1_epi32(w as i32), pix),
         )
     });
-    let all_inside: [bool; 5] =
+    let all_in: [bool; S] =
         std::array::from_fn(|dx| _mm256_movemask_ps(_mm256_castsi256_ps(inside_row[dx])) == 0xff);
     let fb = f.buf.as_ptr().add(cx - f.x0);
     let mut acc = [_mm256_setzero_ps(); G];
-    let mut j = 0;
-    for od in 0..3 {
-        for dy in 0..s {
-            let yy = (y + dy).wrapping_sub(r);
-            for dx in 0..s {
-                let fv = _mm256_loadu_ps(fb.add(j * TAP_STRIDE));
-                let ok = inside_row[dx];
-                for i in 0..G {
-                    let dz = (d0 + i + od).wrapping_sub(1);
-                    let v = if dz < g.d && yy < g.h {
-                        // The lanes outside the row read the neighbouring row (blended away
-                        // below); only where that would leave the volume (its first and last
-                        // pixels) a masked load, whose masked-off lanes are not accessed.
-                        let q = (dz * hw + yy * w + cx + dx).wrapping_sub(r);
-                        if all_inside[dx] {
-                            _mm256_loadu_ps(xp.add(q))
-                        } else {
-                            let t = if q < x.len() && x.len() - q >= 8 {
-                                _mm256_loadu_ps(xp.add(q))
-                            } else {
-                                _mm256_maskload_ps(xp.wrapping_add(q), ok)
-                            };
-                            _mm256_blendv_ps(centre[i], t, _mm256_castsi256_ps(ok))
-                        }
+    for t in 0..3 * S {
+        let fr = fb.add(t * S * TAP_STRIDE);
+        for dx in 0..S {
+            let fv = _mm256_loadu_ps(fr.add(dx * TAP_STRIDE));
+            for i in 0..G {
+                let q = off[t][i].wrapping_add(cx + dx * step[t][i]);
+                let v = if all_in[dx] {
+                    _mm256_loadu_ps(xp.add(q))
+                } else {
+                    let ok = inside_row[dx];
+                    let l = if q < x.len() && x.len() - q >= 8 {
+                        _mm256_loadu_ps(xp.add(q))
                     } else {
-                        centre[i]
+                        _mm256_maskload_ps(xp.wrapping_add(q), ok)
                     };
-                    acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
-                }
-                j += 1;
+                    _mm256_blendv_ps(centre[i], l, _mm256_castsi256_ps(ok))
+                };
+                acc[i] = _mm256_add_ps(acc[i], _mm256_mul_ps(v, fv));
             }
         }
     }
