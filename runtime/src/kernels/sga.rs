@@ -56,8 +56,8 @@
 //! **Scalar path** (no AVX2, or forced; what aarch64 runs): two sweeps with one row at a time
 //! (`up` into `out`, then `down` with the horizontal scans and the combine), the horizontal
 //! scans on a transposed [W,D] copy of the row. Its inner loops are written for LLVM to
-//! vectorise (SSE2, NEON): a vertical row one disparity row at a time over the W pixels
-//! ([`vertical`]), a horizontal step over the interior disparities with its max term in 8
+//! vectorise (SSE2, NEON): a vertical row in blocks of 8 pixels down the D disparities, the
+//! block's weights in lanes ([`vertical`]), a horizontal step over the interior disparities with its max term in 8
 //! interleaved running maxima ([`step`], [`max_term`]), the same bits: [1,32,48,64,128] on 2
 //! threads of a Zen 3 VM 98.9 → 56.2 ms (`cargo bench`).
 //!
@@ -258,10 +258,13 @@ fn keep_max(o: f32, a: f32) -> f32 {
 /// A vertical-scan row: `cur` [D,W] from `prev` [D,W] (None on the first row of the scan) and
 /// the input row `x[:, y, :]`; `m` [W] is scratch.
 ///
-/// One disparity row at a time, each a loop over the W pixels (contiguous in `x`, `prev`,
-/// `cur` and the weights: LLVM vectorises it for SSE2 or NEON), with the max term taken first
-/// over the previous row's D rows, pixel-wise and in d order (the reference's bits). Pixel by
-/// pixel, with D loads H·W apart per pixel, it was 1.8× slower.
+/// The max term first, over the previous row's D rows, pixel-wise and in d order (the
+/// reference's bits); then blocks of 8 pixels (contiguous in `x`, `prev`, `cur` and the
+/// weights, `[f32; 8]` lanes that LLVM vectorises for SSE2 or NEON), each down the D disparity
+/// rows with its five weights and `M·w4` held in lanes. Pixel by pixel, with D loads H·W apart
+/// per pixel, it was 1.8× slower; one disparity row at a time over the W pixels, every element
+/// loading its five weights again, the portable SGA took 1.17–1.21× as long on one thread and
+/// 1.08–1.10× on two (a Zen 3 VM, calls interleaved).
 #[allow(clippy::too_many_arguments)]
 fn vertical(
     x: &[f32],
@@ -291,23 +294,39 @@ fn vertical(
             *mi = keep_max(*mi, v);
         }
     }
+    // blocks of 8 pixels, each down all D disparity rows with its weights (and M·w4, one
+    // product per pixel) held in lanes: 4 loads per element instead of 9
+    let n8 = w / 8 * 8;
+    for x0 in (0..n8).step_by(8) {
+        let lanes = |r: &[f32]| -> [f32; 8] { r[x0..x0 + 8].try_into().expect("8 lanes") };
+        let wv: [[f32; 8]; 5] = std::array::from_fn(|j| lanes(wr[j]));
+        let mw4: [f32; 8] = std::array::from_fn(|l| m[x0 + l] * wv[4][l]);
+        for dd in 0..d {
+            let c = lanes(xrow(dd));
+            // the d−1 and d+1 taps; at the ends of D the reference takes the input itself
+            let lo = if dd > 0 { lanes(prow(dd - 1)) } else { c };
+            let hi = if dd + 1 < d { lanes(prow(dd + 1)) } else { c };
+            let a = lanes(prow(dd));
+            let out = &mut cur[dd * w + x0..dd * w + x0 + 8];
+            for l in 0..8 {
+                // `elem` with its last product taken once per pixel (the same bits)
+                let mut t = c[l] * wv[0][l];
+                t += a[l] * wv[1][l];
+                t += lo[l] * wv[2][l];
+                t += hi[l] * wv[3][l];
+                out[l] = t + mw4[l];
+            }
+        }
+    }
+    // the last W mod 8 pixels, one disparity row at a time
     for (dd, out) in cur.chunks_exact_mut(w).take(d).enumerate() {
         let c = xrow(dd);
-        // the d−1 and d+1 taps; at the ends of D the reference takes the input itself
         let lo = if dd > 0 { prow(dd - 1) } else { c };
         let hi = if dd + 1 < d { prow(dd + 1) } else { c };
         let a = prow(dd);
-        let wv = |j: usize| &wr[j][..w];
-        let (w0, w1, w2, w3, w4) = (wv(0), wv(1), wv(2), wv(3), wv(4));
-        for xi in 0..w {
-            out[xi] = elem(
-                c[xi],
-                a[xi],
-                lo[xi],
-                hi[xi],
-                m[xi],
-                [w0[xi], w1[xi], w2[xi], w3[xi], w4[xi]],
-            );
+        for xi in n8..w {
+            let wv = std::array::from_fn(|j| wr[j][xi]);
+            out[xi] = elem(c[xi], a[xi], lo[xi], hi[xi], m[xi], wv);
         }
     }
 }
