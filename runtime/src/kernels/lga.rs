@@ -517,6 +517,7 @@ unsafe fn edge_chunk_avx2<const G: usize, const S: usize>(
     let xp = x.as_ptr();
     let centre: [__m256; G] =
         std::array::from_fn(|i| _mm256_loadu_ps(xp.add((d0 + i) * hw + y * w + cx)));
+    // Per dx: which lanes' taps (pixel cx + l + dx − r) are inside the row.
     let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     let inside_row: [__m256i; S] = std::array::from_fn(|dx| {
         let pix = _mm256_add_epi32(lane, _mm256_set1_epi32((cx + dx) as i32 - r as i32));
@@ -538,6 +539,9 @@ unsafe fn edge_chunk_avx2<const G: usize, const S: usize>(
                 let v = if all_in[dx] {
                     _mm256_loadu_ps(xp.add(q))
                 } else {
+                    // The lanes outside the row read the neighbouring row (blended away
+                    // below); only where that would leave the volume (its first and last
+                    // pixels) a masked load, whose masked-off lanes are not accessed.
                     let ok = inside_row[dx];
                     let l = if q < x.len() && x.len() - q >= 8 {
                         _mm256_loadu_ps(xp.add(q))

@@ -57,9 +57,10 @@
 //! (`up` into `out`, then `down` with the horizontal scans and the combine), the horizontal
 //! scans on a transposed [W,D] copy of the row. Its inner loops are written for LLVM to
 //! vectorise (SSE2, NEON): a vertical row in blocks of 8 pixels down the D disparities, the
-//! block's weights in lanes ([`vertical`]), a horizontal step over the interior disparities with its max term in 8
-//! interleaved running maxima ([`step`], [`max_term`]), the same bits: [1,32,48,64,128] on 2
-//! threads of a Zen 3 VM 98.9 → 56.2 ms (`cargo bench`).
+//! block's weights in lanes ([`vertical`]), a horizontal step over the interior disparities
+//! with its max term in 8 interleaved running maxima ([`step`], [`max_term`]), the same bits:
+//! [1,32,48,64,128] on 2 threads of a Zen 3 VM 98.9 → 56.2 ms (`cargo bench`), then the
+//! vertical rows in blocks 0.91 of that (0.85 on one thread; calls interleaved).
 //!
 //! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
 
