@@ -414,6 +414,17 @@ fn max_term(p: &[f32]) -> f32 {
     m
 }
 
+/// A 4×4 transpose, written out element by element so that LLVM turns it into shuffles.
+#[inline(always)]
+fn transpose4(r: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
+    [
+        [r[0][0], r[1][0], r[2][0], r[3][0]],
+        [r[0][1], r[1][1], r[2][1], r[3][1]],
+        [r[0][2], r[1][2], r[2][2], r[3][2]],
+        [r[0][3], r[1][3], r[2][3], r[3][3]],
+    ]
+}
+
 /// Row y of the output: `o = down; o = where(o < up, up, o)` (up is already in `out`), then
 /// right, then left, for every disparity. `down` is [D,W]; `ar`, `al` are [W,D] (pixel-major).
 /// `out[dd·hw + x]` is pixel x of row y in plane dd.
@@ -426,8 +437,30 @@ fn combine_row(
     out: &mut [f32],
     hw: usize,
 ) {
+    // 4×4 tiles: 4 pixels' runs of 4 disparities of each horizontal scan, turned into 4 rows of
+    // 4 pixels, so that the combine runs over lanes. Row by row, reading the scans D apart one
+    // element at a time, the portable SGA took 1.02–1.12× as long ([1,32,48,64,128] and
+    // [1,48,24,32,64], 1 and 2 threads, calls interleaved; GANet-deep's 0.97–1.10).
+    let (d4, w4) = (d / 4 * 4, w / 4 * 4);
+    let quad = |a: &[f32], i: usize| -> [f32; 4] { a[i..i + 4].try_into().expect("4 lanes") };
+    for dd0 in (0..d4).step_by(4) {
+        for x0 in (0..w4).step_by(4) {
+            let tile = |a: &[f32]| transpose4(std::array::from_fn(|l| quad(a, (x0 + l) * d + dd0)));
+            let (rt, lt) = (tile(ar), tile(al));
+            for i in 0..4 {
+                let dd = dd0 + i;
+                let dn = quad(down, dd * w + x0);
+                let o = &mut out[dd * hw + x0..dd * hw + x0 + 4];
+                for l in 0..4 {
+                    o[l] = keep_max(keep_max(keep_max(dn[l], o[l]), rt[i][l]), lt[i][l]);
+                }
+            }
+        }
+    }
+    // the last W mod 4 pixels of the tiled planes, and the last D mod 4 planes whole
     for dd in 0..d {
-        for x in 0..w {
+        let xs = if dd < d4 { w4 } else { 0 };
+        for x in xs..w {
             let o = &mut out[dd * hw + x];
             *o = keep_max(
                 keep_max(keep_max(down[dd * w + x], *o), ar[x * d + dd]),
