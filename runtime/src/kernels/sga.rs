@@ -67,7 +67,7 @@
 use super::cache;
 use super::pool;
 use super::simd;
-use super::transpose::transpose;
+use super::transpose::{transpose, transpose4};
 use super::Threads;
 
 /// Per-thread buffers of the scalar path (each [D,W] or [W,D]).
@@ -412,17 +412,6 @@ fn max_term(p: &[f32]) -> f32 {
         return in_order();
     }
     m
-}
-
-/// A 4×4 transpose, written out element by element so that LLVM turns it into shuffles.
-#[inline(always)]
-fn transpose4(r: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
-    [
-        [r[0][0], r[1][0], r[2][0], r[3][0]],
-        [r[0][1], r[1][1], r[2][1], r[3][1]],
-        [r[0][2], r[1][2], r[2][2], r[3][2]],
-        [r[0][3], r[1][3], r[2][3], r[3][3]],
-    ]
 }
 
 /// Row y of the output: `o = down; o = where(o < up, up, o)` (up is already in `out`), then

@@ -1,6 +1,7 @@
 //! Transposes for SGA: an out-of-place matrix transpose (the scalar SGA path turns each row
-//! of D-vectors around with it) and 8×8 register transposes straight from memory
-//! ([`t8x8_half`], [`t8x8_load`]: the AVX2 SGA path's band layout and its way back).
+//! of D-vectors around with it), a 4×4 one of lanes ([`transpose4`]: the scalar path's
+//! combine) and 8×8 register transposes straight from memory ([`t8x8_half`], [`t8x8_load`]:
+//! the AVX2 SGA path's band layout and its way back).
 //!
 //! `dst[c·dst_stride + r] = src[r·src_stride + c]` for `r < rows`, `c < cols`.
 
@@ -33,6 +34,18 @@ pub(crate) fn transpose(
     scalar(src, src_stride, 0..r8, 0..c8, dst, dst_stride);
     scalar(src, src_stride, r8..rows, 0..cols, dst, dst_stride);
     scalar(src, src_stride, 0..r8, c8..cols, dst, dst_stride);
+}
+
+/// A 4×4 transpose of `[f32; 4]` lanes, written out element by element so that LLVM turns it
+/// into shuffles (SSE2, NEON).
+#[inline(always)]
+pub(crate) fn transpose4(r: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
+    [
+        [r[0][0], r[1][0], r[2][0], r[3][0]],
+        [r[0][1], r[1][1], r[2][1], r[3][1]],
+        [r[0][2], r[1][2], r[2][2], r[3][2]],
+        [r[0][3], r[1][3], r[2][3], r[3][3]],
+    ]
 }
 
 fn scalar(
