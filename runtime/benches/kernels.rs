@@ -9,20 +9,22 @@
 //! rows or disparity planes) and scaled by the work ratio, which is exact for these ops (their
 //! cost is linear in the reduced dimension); the table says so per row.
 //!
-//! Roofline: measured in the same run with `scripts/roofline` (STREAM triad on 2 threads, FMA
-//! peak, and mul+add peak — the bound of the bit-exact SGA/LGA kernels, which cannot use FMA),
-//! once before and once after the kernels; the table uses the better of the two. Override
-//! with `DAFC_TRIAD_GBS`, `DAFC_WRITE_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`. The
-//! cost volume, which only streams its output, is bounded by the streaming-write bandwidth.
-//! The kernel's median sample is the main figure; its best sample is shown beside it, the
-//! like-for-like figure against probes that keep their better run (on a VM whose neighbours
-//! take memory bandwidth and cache, the median moves by a third between runs). A probe also
-//! runs just before each kernel, and a further column sets each kernel against the better of
-//! the probes on either side of it: the same machine state as the kernel's own samples,
-//! where the run's before and after probes can be an hour and a neighbour's load apart.
-//! A second table times the portable path (`simd::force_scalar`: what aarch64 and x86 CPUs
-//! without AVX2 run) at the same shapes, against the reference and the AVX2 path; a third
-//! compares SGA's two plans for its down scan (`sga::Plan`), each forced.
+//! Roofline: measured in the same run with `scripts/roofline` (STREAM triad on 2 threads, FMA peak,
+//! and mul+add peak — the bound of the bit-exact SGA/LGA kernels, which cannot use FMA), once
+//! before and once after the kernels; the table uses the better of the two. Override with
+//! `DAFC_TRIAD_GBS`, `DAFC_WRITE_GBS`, `DAFC_PEAK_GFLOPS`, `DAFC_MULADD_GFLOPS`. The cost volume,
+//! which only streams its output, is bounded by the streaming-write bandwidth. The kernel's median
+//! sample is the main figure; its best sample is shown beside it, the like-for-like figure against
+//! probes that keep their better run (on a VM whose neighbours take memory bandwidth and cache, the
+//! median moves by a third between runs). A probe also runs just before each kernel, and a further
+//! column sets each kernel against the better of the probes on either side of it: the same machine
+//! state as the kernel's own samples, where the run's before and after probes can be an hour and a
+//! neighbour's load apart. Then each kernel runs [`PAIRS`] more calls, each right after one round
+//! of a bandwidth and a compute probe, and a table gives the median share of the roofline over
+//! those pairs: like with like, a few milliseconds apart. A further table times the portable path
+//! (`simd::force_scalar`: what aarch64 and x86 CPUs without AVX2 run) at the same shapes, against
+//! the reference and the AVX2 path; the last compares SGA's two plans for its down scan
+//! (`sga::Plan`), each forced.
 
 #[path = "../tests/kernels_support/mod.rs"]
 mod support;
@@ -37,7 +39,7 @@ use bench_support::{best, measure, median};
 use criterion::Criterion;
 use dafc_ops::{DafOp, TensorView};
 use dafc_runtime::kernels::{run_into, sga, simd::force_scalar, Threads};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use support::{attrs, l1_normalise, op, random, segments, Input, Rng};
 
 /// One benchmarked op at one shape.
@@ -347,6 +349,39 @@ const PLANS: [(&str, sga::Plan); 2] = [
     ("recomputed_2t", sga::Plan::Recomputed),
 ];
 
+/// Kernel calls each paired with probes of the machine just before it ([`paired_shares`]).
+const PAIRS: usize = 9;
+
+/// The probes' arrays, kept for the paired rounds.
+struct Probes {
+    triad: roofline::Triad,
+    write: roofline::StreamWrite,
+}
+
+/// The kernel's share of its roofline bound with the machine as each call found it: [`PAIRS`]
+/// rounds of one bandwidth probe, one compute probe and one call of `call`, each call set
+/// against the bound from the probes just before it; sorted. On a VM whose neighbours move
+/// the probes by a third within minutes, this pairs like with like where the run's probes
+/// before and after can be far from the kernel's samples.
+fn paired_shares(b: &Bench, probes: &mut Probes, mut call: impl FnMut()) -> Vec<f64> {
+    let mut shares: Vec<f64> = (0..PAIRS)
+        .map(|_| {
+            let band = if b.write_bound {
+                probes.write.once(2)
+            } else {
+                probes.triad.once(2)
+            };
+            let peak = roofline::flops_once(2, b.muladd);
+            let t = Instant::now();
+            call();
+            let dt = t.elapsed().as_secs_f64();
+            (b.bytes / (band * 1e9)).max(b.flops / (peak * 1e9)) / dt
+        })
+        .collect();
+    shares.sort_by(f64::total_cmp);
+    shares
+}
+
 fn env_f64(name: &str, default: f64) -> f64 {
     std::env::var(name)
         .ok()
@@ -377,6 +412,11 @@ fn main() {
     // a probe just before each kernel too: the kernel's own figures are set against the better
     // of the probes on either side of it (on a VM the probes move by half within an hour)
     let mut beside = Vec::with_capacity(all.len());
+    let mut probes = full_size.then(|| Probes {
+        triad: roofline::Triad::new(),
+        write: roofline::StreamWrite::new(),
+    });
+    let mut paired = Vec::with_capacity(all.len());
     for b in &all {
         beside.push(if beside.is_empty() { before } else { probe() });
         // Inputs and output on 64-byte boundaries, as onnxruntime and dafc's tract adapter
@@ -393,6 +433,11 @@ fn main() {
         measure(&mut c, b.name, "optimized_2t", false, || {
             run_into(&b.op, &fv, out, Threads(2)).unwrap()
         });
+        if let Some(p) = probes.as_mut() {
+            paired.push(paired_shares(b, p, || {
+                run_into(&b.op, &fv, out, Threads(2)).unwrap()
+            }));
+        }
         // the portable path (what aarch64 and x86 without AVX2 run), forced on this machine
         force_scalar(true);
         measure(&mut c, b.name, "portable_2t", true, || {
@@ -493,6 +538,19 @@ fn main() {
         println!(
             "- {}: {:.1} / {:.1} / {:.1} / {:.1}",
             b.name, p[0], p[1], p[2], p[3]
+        );
+    }
+    println!(
+        "\n| kernel, 2 threads | % of roofline, each call paired with probes just before it (median of {PAIRS}) | lowest – highest |"
+    );
+    println!("|---|---:|---:|");
+    for (b, s) in all.iter().zip(&paired) {
+        println!(
+            "| {} | {:.0}% | {:.0}% – {:.0}% |",
+            b.name,
+            100.0 * s[PAIRS / 2],
+            100.0 * s[0],
+            100.0 * s[PAIRS - 1]
         );
     }
     println!("\n| kernel, 2 threads | portable path (ms) | × reference | AVX2 path × portable |");

@@ -35,30 +35,31 @@ unsafe fn fma_loop(iters: usize, sep: bool) -> f32 {
 }
 
 /// GFLOP/s of `threads` threads running FMA (`sep = false`) or separate mul+add chains
-/// (NaN without AVX2+FMA).
+/// (NaN without AVX2+FMA): the best of 5 rounds (tens of ms each), as the bandwidth probes
+/// keep their best of 10: one run caught by a neighbour's burst had put the FMA peak at half
+/// its value.
 pub fn flops(threads: usize, sep: bool) -> f64 {
+    (0..5).map(|_| flops_once(threads, sep)).fold(0.0, f64::max)
+}
+
+/// One round of [`flops`] (NaN without AVX2+FMA).
+pub fn flops_once(threads: usize, sep: bool) -> f64 {
     #[cfg(target_arch = "x86_64")]
     {
         if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
             return f64::NAN;
         }
         let iters = 200_000_000 / 12;
-        // the best of 5 (tens of ms each), as the bandwidth probes keep their best of 10: one
-        // run caught by a neighbour's burst had put the FMA peak at half its value
-        let mut best = 0f64;
-        for _ in 0..5 {
-            let t = Instant::now();
-            // SAFETY: AVX2 and FMA were detected above.
-            let hs: Vec<_> = (0..threads)
-                .map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) }))
-                .collect();
-            let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
-            let dt = t.elapsed().as_secs_f64();
-            std::hint::black_box(s);
-            // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
-            best = best.max((threads * iters * 12 * 8 * 2) as f64 / dt / 1e9);
-        }
-        best
+        let t = Instant::now();
+        // SAFETY: AVX2 and FMA were detected above.
+        let hs: Vec<_> = (0..threads)
+            .map(|_| std::thread::spawn(move || unsafe { fma_loop(iters, sep) }))
+            .collect();
+        let s: f32 = hs.into_iter().map(|h| h.join().unwrap()).sum();
+        let dt = t.elapsed().as_secs_f64();
+        std::hint::black_box(s);
+        // per iteration: 12 vectors × 8 lanes × 2 flops (mul + add, fused or not)
+        (threads * iters * 12 * 8 * 2) as f64 / dt / 1e9
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -69,19 +70,42 @@ pub fn flops(threads: usize, sep: bool) -> f64 {
 
 /// Best-of-10 STREAM-triad GB/s on `threads` threads.
 pub fn triad(threads: usize) -> f64 {
-    let n = 16 << 20; // 16 Mi floats = 64 MiB per array
-    let mut a = vec![0f32; n];
-    let b = vec![1f32; n];
-    let c = vec![2f32; n];
-    let chunk = n / threads;
-    let mut best = 0f64;
-    for _ in 0..10 {
+    let mut arrays = Triad::new();
+    (0..10).map(|_| arrays.once(threads)).fold(0.0, f64::max)
+}
+
+/// The triad's three 64 MiB arrays, kept for repeated single rounds.
+pub struct Triad {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl Default for Triad {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Triad {
+    pub fn new() -> Self {
+        let n = 16 << 20; // 16 Mi floats = 64 MiB per array
+        Triad {
+            a: vec![0f32; n],
+            b: vec![1f32; n],
+            c: vec![2f32; n],
+        }
+    }
+
+    /// One round: GB/s of `a = b + 3c` on `threads` threads.
+    pub fn once(&mut self, threads: usize) -> f64 {
+        let n = self.a.len();
+        let chunk = n / threads;
         let t = Instant::now();
         std::thread::scope(|s| {
-            for ((a, b), c) in a
-                .chunks_mut(chunk)
-                .zip(b.chunks(chunk))
-                .zip(c.chunks(chunk))
+            for ((a, b), c) in (self.a.chunks_mut(chunk))
+                .zip(self.b.chunks(chunk))
+                .zip(self.c.chunks(chunk))
             {
                 s.spawn(move || {
                     for i in 0..a.len() {
@@ -91,10 +115,9 @@ pub fn triad(threads: usize) -> f64 {
             }
         });
         let dt = t.elapsed().as_secs_f64();
-        best = best.max((n * 12) as f64 / dt / 1e9);
+        std::hint::black_box(&self.a);
+        (n * 12) as f64 / dt / 1e9
     }
-    std::hint::black_box(&a);
-    best
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -116,15 +139,32 @@ unsafe fn stream_fill(a: &mut [f32]) {
 /// Best-of-10 GB/s of `threads` threads writing 96 MiB with streaming (non-temporal) stores
 /// (plain stores without AVX).
 pub fn stream_write(threads: usize) -> f64 {
-    let n = 24 << 20;
-    // written once first: fresh zero pages would make the first pass a page-fault benchmark
-    let mut a = vec![0.5f32; n];
-    let chunk = n / threads;
-    let mut best = 0f64;
-    for _ in 0..10 {
+    let mut array = StreamWrite::new();
+    (0..10).map(|_| array.once(threads)).fold(0.0, f64::max)
+}
+
+/// The streaming-write probe's 96 MiB, kept for repeated single rounds.
+pub struct StreamWrite(Vec<f32>);
+
+impl Default for StreamWrite {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StreamWrite {
+    pub fn new() -> Self {
+        // written once first: fresh zero pages would make the first pass a page-fault benchmark
+        StreamWrite(vec![0.5f32; 24 << 20])
+    }
+
+    /// One round: GB/s of `threads` threads filling the array.
+    pub fn once(&mut self, threads: usize) -> f64 {
+        let n = self.0.len();
+        let chunk = n / threads;
         let t = Instant::now();
         std::thread::scope(|s| {
-            for a in a.chunks_mut(chunk) {
+            for a in self.0.chunks_mut(chunk) {
                 s.spawn(move || {
                     #[cfg(target_arch = "x86_64")]
                     if is_x86_feature_detected!("avx") {
@@ -136,10 +176,10 @@ pub fn stream_write(threads: usize) -> f64 {
                 });
             }
         });
-        best = best.max((n * 4) as f64 / t.elapsed().as_secs_f64() / 1e9);
+        let gbs = (n * 4) as f64 / t.elapsed().as_secs_f64() / 1e9;
+        std::hint::black_box(&self.0);
+        gbs
     }
-    std::hint::black_box(&a);
-    best
 }
 
 #[allow(dead_code)]
