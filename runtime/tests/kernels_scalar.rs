@@ -11,8 +11,8 @@ fn scalar_paths_match_reference() {
     for (i, (_, gen)) in ALL.iter().enumerate() {
         run_many(*gen, 10_000 + 100 * i as u64, 25);
     }
-    // the max term's NaN and signed-zero rules, which the portable horizontal step takes in
-    // interleaved running maxima
+    // the max term's and the combine's NaN and signed-zero rules, which the portable lanes
+    // take in a compare-and-select of their own (`Lanes::max` on `[f32; 8]`)
     for case in cases::sga_signed_zero_cases()
         .into_iter()
         .chain(cases::sga_poison_cases())

@@ -39,7 +39,6 @@ mod pool;
 pub mod sabf;
 pub mod sga;
 pub mod simd;
-mod transpose;
 pub mod winograd;
 
 use dafc_ops::{DafOp, OpError, Tensor, TensorView};

@@ -6,31 +6,23 @@
 //! the combine `out = down; out = where(out < up, up, out); … right; … left` with a strict `<`.
 //! The result is bit-identical to `dafc_ops` (the tests compare with `==` on the bits).
 //!
-//! **Two paths.** [`avx2`] (x86-64 with AVX2 and FMA, detected at run time) vectorises every
-//! scan over 8 independent scan lines and keeps a slice's `down` scan in one of two
-//! [`Plan`]s; [`portable`] (no AVX2, or forced; what aarch64 runs) works a row at a time in
-//! loops that LLVM vectorises. Each file's docs say how its path walks the slice and what
-//! was measured.
+//! **One algorithm, two kinds of lanes.** [`blocked`] vectorises every scan over 8 independent
+//! scan lines and keeps a slice's `down` scan in one of two [`Plan`]s. It is written once over
+//! 8 lanes: an AVX2 register on x86-64 CPUs with AVX2 and FMA (detected at run time), and
+//! `[f32; 8]` elsewhere (x86 without AVX2, aarch64, or forced: two SSE2 or NEON registers).
+//! The portable lanes replaced a row-at-a-time path that took 1.5–2× as long (see
+//! `runtime/SPEED.md`).
 //!
 //! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
 
-#[cfg(target_arch = "x86_64")]
-mod avx2;
-mod portable;
+mod blocked;
 
 use super::cache;
 use super::pool;
 use super::simd;
 use super::Threads;
-use portable::Scalar;
 
-enum Scratch {
-    Scalar(Scalar),
-    #[cfg(target_arch = "x86_64")]
-    Avx2(Box<avx2::Lease>),
-}
-
-/// Where the AVX2 path keeps the `down` scan until the combine (see the module docs).
+/// Where the blocked path keeps the `down` scan until the combine (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Plan {
     /// [`Plan::Stored`] while every working thread's slice and down scan fit in half the
@@ -47,7 +39,7 @@ pub fn run(shape: &[usize], x: &[f32], g: [&[f32]; 4], out: &mut [f32], threads:
     run_planned(shape, x, g, out, threads, Plan::Auto);
 }
 
-/// [`run`] with the AVX2 path's [`Plan`] chosen by the caller (the scalar path has one way).
+/// [`run`] with the [`Plan`] chosen by the caller.
 pub fn run_planned(
     shape: &[usize],
     x: &[f32],
@@ -83,23 +75,16 @@ pub fn run_planned(
         threads,
         out,
         vol,
-        || {
-            #[cfg(target_arch = "x86_64")]
-            if avx {
-                return Scratch::Avx2(Box::new(avx2::Lease::new(d, h, w, stored)));
-            }
-            let _ = (avx, stored);
-            Scratch::Scalar(Scalar::new(d, w))
-        },
-        |s, i, o| {
+        || Box::new(blocked::Lease::new(d, h, w, stored)),
+        |b, i, o| {
             let gs = g.map(|gk| &gk[i * plane..(i + 1) * plane]);
             let xs = &x[i * vol..(i + 1) * vol];
-            match s {
-                Scratch::Scalar(s) => portable::slice(xs, gs, d, h, w, s, o),
-                // SAFETY: these buffers are only made when AVX2 and FMA are present.
-                #[cfg(target_arch = "x86_64")]
-                Scratch::Avx2(b) => unsafe { avx2::slice(xs, gs, h, b.bufs(), o) },
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: AVX2 and FMA were detected.
+                return unsafe { blocked::slice_avx2(xs, gs, h, b.bufs(), o) };
             }
+            blocked::slice_portable(xs, gs, h, b.bufs(), o)
         },
     );
 }

@@ -2,9 +2,9 @@
 //! and band layout ([`to_band`], [`to_band_packed`]), and the prefetches that bring the next
 //! rows while a band is computed.
 
-use super::super::super::transpose::t8x8_load;
 use super::band_at;
-use std::arch::x86_64::*;
+use super::lanes::t8x8_load;
+use super::lanes::Lanes;
 
 /// How many planes ahead [`prefetch_row`] fetches.
 const PREFETCH_PLANES: usize = 4;
@@ -23,7 +23,7 @@ const FAR_PLANES: usize = 16;
 /// fetched ahead would evict itself, a few planes ahead stay (L2 has more ways). Prefetches
 /// never fault, so the addresses are computed with wrapping ops.
 #[inline(always)]
-pub(super) unsafe fn prefetch_row(
+pub(super) unsafe fn prefetch_row<V: Lanes>(
     row: *const f32,
     dd: usize,
     d: usize,
@@ -40,12 +40,12 @@ pub(super) unsafe fn prefetch_row(
     };
     if let Some(p) = at(dd + PREFETCH_PLANES) {
         for l in (0..w).step_by(16) {
-            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(l) as *const i8);
+            V::prefetch_l1(p.wrapping_add(l));
         }
     }
     if let Some(p) = at(dd + FAR_PLANES) {
         for l in (0..w).step_by(16) {
-            _mm_prefetch::<_MM_HINT_T1>(p.wrapping_add(l) as *const i8);
+            V::prefetch_l2(p.wrapping_add(l));
         }
     }
 }
@@ -56,7 +56,7 @@ pub(super) unsafe fn prefetch_row(
 /// the whole kernel; a prefetch that misses the TLB seems to be dropped, and the planes,
 /// H·W apart, each lie on pages of their own.
 #[inline(always)]
-pub(super) unsafe fn fetch_rows(
+pub(super) unsafe fn fetch_rows<V: Lanes>(
     src: &[f32],
     planes: usize,
     hw: usize,
@@ -72,10 +72,10 @@ pub(super) unsafe fn fetch_rows(
             if l == 0 || a as usize % 4096 < 64 {
                 std::ptr::read_volatile(a);
             } else {
-                _mm_prefetch::<_MM_HINT_T0>(a as *const i8);
+                V::prefetch_l1(a);
             }
         }
-        _mm_prefetch::<_MM_HINT_T0>(r.add(nr * w - 1) as *const i8);
+        V::prefetch_l1(r.add(nr * w - 1));
     }
 }
 
@@ -86,7 +86,7 @@ pub(super) unsafe fn fetch_rows(
 /// by plane, every line of `dst` came into L1 twice; in-process interleaved calls, median ratio
 /// 0.95–0.96; four planes at a time no better).
 #[inline(always)]
-pub(super) unsafe fn pack_band(
+pub(super) unsafe fn pack_band<V: Lanes>(
     x: &[f32],
     (d, w, wb): (usize, usize, usize),
     hw: usize,
@@ -102,9 +102,9 @@ pub(super) unsafe fn pack_band(
             dst.as_mut_ptr().add(dd * 8),
         );
         if dd + 1 < d {
-            pack_planes::<2>(src, o, (d, w, wb), hw, nr);
+            pack_planes::<V, 2>(src, o, (d, w, wb), hw, nr);
         } else {
-            pack_planes::<1>(src, o, (d, w, wb), hw, nr);
+            pack_planes::<V, 1>(src, o, (d, w, wb), hw, nr);
         }
     }
 }
@@ -112,7 +112,7 @@ pub(super) unsafe fn pack_band(
 /// N consecutive planes of [`pack_band`]: `src` at the first plane's row y0, `o` at its
 /// first vector in the first packed row.
 #[inline(always)]
-pub(super) unsafe fn pack_planes<const N: usize>(
+pub(super) unsafe fn pack_planes<V: Lanes, const N: usize>(
     src: *const f32,
     o: *mut f32,
     (d, w, wb): (usize, usize, usize),
@@ -124,10 +124,7 @@ pub(super) unsafe fn pack_planes<const N: usize>(
         let (s, o) = (src.add(i * w), o.add(i * row));
         for k in 0..w / 8 {
             for p in 0..N {
-                _mm256_storeu_ps(
-                    o.add(k * d * 8 + 8 * p),
-                    _mm256_loadu_ps(s.add(p * hw + 8 * k)),
-                );
+                V::store(o.add(k * d * 8 + 8 * p), V::load(s.add(p * hw + 8 * k)));
             }
         }
         for p in 0..N {
@@ -144,7 +141,7 @@ pub(super) unsafe fn pack_planes<const N: usize>(
 /// [`fetch_rows`] is its twin for the band transpose's weights (into L1, all planes, with
 /// a real load on each page); the two are kept apart as each was measured in its place.
 #[inline(always)]
-pub(super) unsafe fn prefetch_band(
+pub(super) unsafe fn prefetch_band<V: Lanes>(
     x: &[f32],
     hw: usize,
     w: usize,
@@ -156,7 +153,7 @@ pub(super) unsafe fn prefetch_band(
     for p in planes {
         let r = x.as_ptr().add(p * hw + y0 * w);
         for l in (0..nr * w).step_by(16) {
-            _mm_prefetch::<_MM_HINT_T1>(r.add(l) as *const i8);
+            V::prefetch_l2(r.add(l));
         }
     }
 }
@@ -167,7 +164,7 @@ pub(super) unsafe fn prefetch_band(
 /// columns of a plane are one run, so the transposed vectors go out as one.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn to_band(
+pub(super) unsafe fn to_band<V: Lanes>(
     src: &[f32],
     planes: usize,
     hw: usize,
@@ -190,9 +187,9 @@ pub(super) unsafe fn to_band(
             }
         });
         for x0 in (0..w8).step_by(8) {
-            let v = t8x8_load(rows.map(|r| r.add(x0)));
+            let v = t8x8_load::<V>(rows.map(|r| r.add(x0)));
             for (j, vj) in v.iter().enumerate() {
-                _mm256_storeu_ps(dp.add(band_at(x0, p, planes) + 8 * j), *vj);
+                V::store(dp.add(band_at(x0, p, planes) + 8 * j), *vj);
             }
         }
         for xx in w8..w {
@@ -206,7 +203,7 @@ pub(super) unsafe fn to_band(
 /// [`to_band`] of the D planes of a band's rows already packed into blocked rows
 /// (`packed`, nr rows of `row` floats, see [`vrow`](super::scan::vrow)); lanes i ≥ nr zero.
 #[inline(always)]
-pub(super) unsafe fn to_band_packed(
+pub(super) unsafe fn to_band_packed<V: Lanes>(
     packed: &[f32],
     (d, wb): (usize, usize),
     nr: usize,
@@ -227,7 +224,7 @@ pub(super) unsafe fn to_band_packed(
     for k in 0..wb {
         for p in 0..d {
             let o = (k * d + p) * 8;
-            let v = t8x8_load(std::array::from_fn(|i| {
+            let v = t8x8_load::<V>(std::array::from_fn(|i| {
                 if i < nr {
                     rows[i].add(o)
                 } else {
@@ -235,7 +232,7 @@ pub(super) unsafe fn to_band_packed(
                 }
             }));
             for (j, vj) in v.iter().enumerate() {
-                _mm256_storeu_ps(dp.add(band_at(8 * k, p, d) + 8 * j), *vj);
+                V::store(dp.add(band_at(8 * k, p, d) + 8 * j), *vj);
             }
         }
     }

@@ -1,58 +1,51 @@
 //! The recurrence of 8 scan lines at once: a first pixel ([`first_col`]), a further pixel
 //! from the previous one ([`next_col`]), and one row of a vertical scan ([`vrow`]).
 
+use super::lanes::Lanes;
 use super::pack::{pack_planes, prefetch_row};
 use super::RowBufs;
-use std::arch::x86_64::*;
 
 /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
 /// vectors at `c`; returns max_d cur[d] (in d order, the reference's argmax rule). The
 /// vectors of `c` and `cur` are `vs` floats apart (8: contiguous).
 #[inline(always)]
-pub(super) unsafe fn first_col(
+pub(super) unsafe fn first_col<V: Lanes>(
     c: *const f32,
     cur: *mut f32,
     vs: usize,
     d: usize,
-    w: &[__m256; 5],
-) -> __m256 {
-    let mut m = _mm256_setzero_ps();
+    w: &[V; 5],
+) -> V {
+    let mut m = V::zero();
     for dd in 0..d {
-        let cv = _mm256_loadu_ps(c.add(vs * dd));
-        let mut t = _mm256_mul_ps(cv, w[0]);
+        let cv = V::load(c.add(vs * dd));
+        let mut t = V::mul(cv, w[0]);
         for wj in &w[1..] {
-            t = _mm256_add_ps(t, _mm256_mul_ps(cv, *wj));
+            t = V::add(t, V::mul(cv, *wj));
         }
-        _mm256_storeu_ps(cur.add(vs * dd), t);
+        V::store(cur.add(vs * dd), t);
         // max_ps(candidate, m) keeps m on a NaN candidate and on ties, and a NaN m sticks:
         // the reference's first-index argmax.
-        m = if dd == 0 { t } else { _mm256_max_ps(t, m) };
+        m = if dd == 0 { t } else { V::max(t, m) };
     }
     m
 }
 
 /// `C·w0 + t1·w1 + t2·w2 + t3·w3 + M·w4` in that order (`mw4` = M·w4, one product per pixel).
 #[inline(always)]
-unsafe fn elem(
-    c: __m256,
-    t1: __m256,
-    t2: __m256,
-    t3: __m256,
-    w: &[__m256; 5],
-    mw4: __m256,
-) -> __m256 {
-    let mut t = _mm256_mul_ps(c, w[0]);
-    t = _mm256_add_ps(t, _mm256_mul_ps(t1, w[1]));
-    t = _mm256_add_ps(t, _mm256_mul_ps(t2, w[2]));
-    t = _mm256_add_ps(t, _mm256_mul_ps(t3, w[3]));
-    _mm256_add_ps(t, mw4)
+unsafe fn elem<V: Lanes>(c: V, t1: V, t2: V, t3: V, w: &[V; 5], mw4: V) -> V {
+    let mut t = V::mul(c, w[0]);
+    t = V::add(t, V::mul(t1, w[1]));
+    t = V::add(t, V::mul(t2, w[2]));
+    t = V::add(t, V::mul(t3, w[3]));
+    V::add(t, mw4)
 }
 
 /// `o = down; o = where(o < up, up, o)`, the combine's first step, into the down vector at
 /// `down` (`max_ps(up, down)`: a NaN `down` sticks, a NaN `up` is passed over).
 #[inline(always)]
-unsafe fn merge_into(down: *mut f32, up: __m256) {
-    _mm256_storeu_ps(down, _mm256_max_ps(up, _mm256_loadu_ps(down)));
+unsafe fn merge_into<V: Lanes>(down: *mut f32, up: V) {
+    V::store(down, V::max(up, V::load(down)));
 }
 
 /// A further pixel of 8 scan lines from the previous pixel's D vectors `prev` and their max
@@ -63,22 +56,22 @@ unsafe fn merge_into(down: *mut f32, up: __m256) {
 /// `cur` are `vs` floats apart (8: contiguous).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn next_col<const MERGE: bool>(
+pub(super) unsafe fn next_col<V: Lanes, const MERGE: bool>(
     c: *const f32,
     prev: *const f32,
     cur: *mut f32,
     d: usize,
     vs: usize,
-    w: &[__m256; 5],
-    m_in: __m256,
+    w: &[V; 5],
+    m_in: V,
     merge: *mut f32,
-) -> __m256 {
-    let mw4 = _mm256_mul_ps(m_in, w[4]);
-    let ld = |c: *const f32, i: usize| _mm256_loadu_ps(c.add(vs * i));
+) -> V {
+    let mw4 = V::mul(m_in, w[4]);
+    let ld = |c: *const f32, i: usize| V::load(c.add(vs * i));
     let c0 = ld(c, 0);
-    let prev = |i: usize| _mm256_loadu_ps(prev.add(vs * i));
-    let store = |dd: usize, t: __m256| {
-        _mm256_storeu_ps(cur.add(vs * dd), t);
+    let prev = |i: usize| V::load(prev.add(vs * i));
+    let store = |dd: usize, t: V| {
+        V::store(cur.add(vs * dd), t);
         if MERGE {
             merge_into(merge.add(8 * dd), t);
         }
@@ -93,9 +86,9 @@ pub(super) unsafe fn next_col<const MERGE: bool>(
     };
     store(0, t0);
     let mut m = t0;
-    let mut put = |dd: usize, t: __m256| {
+    let mut put = |dd: usize, t: V| {
         store(dd, t);
-        m = _mm256_max_ps(t, m);
+        m = V::max(t, m);
     };
     if d == 1 {
         return m;
@@ -132,9 +125,9 @@ pub(super) unsafe fn next_col<const MERGE: bool>(
 ///
 /// # Safety
 /// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
-#[target_feature(enable = "avx2,fma")]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn vrow(
+pub(super) unsafe fn vrow<V: Lanes>(
     r: &mut RowBufs,
     (d, w, wb): (usize, usize, usize),
     x: &[f32],
@@ -160,9 +153,9 @@ pub(super) unsafe fn vrow(
         None => {
             let xb = r.xb.as_mut_ptr();
             for dd in 0..d {
-                prefetch_row(x.as_ptr().add(y * w), dd, d, hw, w, next);
+                prefetch_row::<V>(x.as_ptr().add(y * w), dd, d, hw, w, next);
                 let src = x.as_ptr().add(dd * hw + y * w);
-                pack_planes::<1>(src, xb.add(dd * 8), (d, w, wb), hw, 1);
+                pack_planes::<V, 1>(src, xb.add(dd * 8), (d, w, wb), hw, 1);
             }
             xb.cast_const()
         }
@@ -176,8 +169,8 @@ pub(super) unsafe fn vrow(
     let (wt, mp) = (r.wtail.as_ptr(), r.mrow.as_mut_ptr());
     let cp = cur.as_mut_ptr();
     for k in 0..wb {
-        let wv: [__m256; 5] = std::array::from_fn(|j| {
-            _mm256_loadu_ps(if 8 * k < w8 {
+        let wv: [V; 5] = std::array::from_fn(|j| {
+            V::load(if 8 * k < w8 {
                 wrow(j).add(8 * k)
             } else {
                 wt.add(j * 8)
@@ -192,19 +185,21 @@ pub(super) unsafe fn vrow(
                 let m = first_col(xb.add(o), cp.add(o), 8, d, &wv);
                 if let Some(u) = merge {
                     for v in 0..d {
-                        merge_into(u.add(o + 8 * v), _mm256_loadu_ps(cp.add(o + 8 * v)));
+                        merge_into(u.add(o + 8 * v), V::load(cp.add(o + 8 * v)));
                     }
                 }
                 m
             }
             Some(p) => {
-                let (c, pv, m) = (xb.add(o), p.as_ptr().add(o), _mm256_loadu_ps(mp.add(8 * k)));
+                let (c, pv, m) = (xb.add(o), p.as_ptr().add(o), V::load(mp.add(8 * k)));
                 match merge {
-                    Some(u) => next_col::<true>(c, pv, cp.add(o), d, 8, &wv, m, u.add(o)),
-                    None => next_col::<false>(c, pv, cp.add(o), d, 8, &wv, m, std::ptr::null_mut()),
+                    Some(u) => next_col::<V, true>(c, pv, cp.add(o), d, 8, &wv, m, u.add(o)),
+                    None => {
+                        next_col::<V, false>(c, pv, cp.add(o), d, 8, &wv, m, std::ptr::null_mut())
+                    }
                 }
             }
         };
-        _mm256_storeu_ps(mp.add(8 * k), m);
+        V::store(mp.add(8 * k), m);
     }
 }

@@ -1,13 +1,12 @@
 //! The right and left scans of a band of 8 rows, vectorised over the rows, and the combine of
 //! all four directions into `out` ([`hband`]).
 
-use super::super::super::transpose::t8x8_half;
 use super::super::keep_max;
+use super::lanes::Lanes;
 use super::pack::{to_band, to_band_packed};
 use super::scan::{first_col, next_col};
 use super::{band_at, Bufs, LEFT_STRIDE};
 use crate::alloc::Aligned;
-use std::arch::x86_64::*;
 
 /// Columns of the right scan's ring: the widest group that [`combine_group`] combines.
 pub(super) const RING: usize = 32;
@@ -35,17 +34,17 @@ fn combine_group(w: usize, stream: bool) -> usize {
 /// … left` (each `where(o < a, a, o)` is `max_ps(a, o)`: the ordered `<` is false on NaN,
 /// so a NaN `o` sticks). `ud(i)` points at row i's max(up, down).
 #[inline(always)]
-unsafe fn combine4(
-    r: [__m256; 4],
-    l: [__m256; 4],
+unsafe fn combine4<V: Lanes>(
+    r: [V; 4],
+    l: [V; 4],
     ud: impl Fn(usize) -> *const f32,
     i0: usize,
     nr: usize,
-) -> [__m256; 4] {
-    let mut o = [_mm256_setzero_ps(); 4];
+) -> [V; 4] {
+    let mut o = [V::zero(); 4];
     for (k, ok) in o.iter_mut().enumerate() {
         if i0 + k < nr {
-            *ok = _mm256_max_ps(l[k], _mm256_max_ps(r[k], _mm256_loadu_ps(ud(i0 + k))));
+            *ok = V::max(l[k], V::max(r[k], V::load(ud(i0 + k))));
         }
     }
     o
@@ -84,7 +83,7 @@ struct Combine {
 /// W = 240 (Zen 3, one thread: [1,16,48,64,256] 0.84 of the time, calls interleaved; on
 /// two threads and at other widths 0.94–1.04, within the noise).
 #[inline(always)]
-unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usize) {
+unsafe fn combine_blocks<V: Lanes, const FULL: bool, const NB: usize>(c: &Combine, xb: usize) {
     let (d, w, wb) = (c.d, c.w, c.wb);
     // a full band (all but perhaps the last) stores all 8 rows: no test per row
     let nr = if FULL { 8 } else { c.nr };
@@ -103,16 +102,16 @@ unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usi
     let bases: [_; NB] = std::array::from_fn(base);
     for dd in 0..d {
         for half in 0..2 {
-            let mut o = [[_mm256_setzero_ps(); 4]; NB];
+            let mut o = [[V::zero(); 4]; NB];
             for (oj, &(rb, lb, vb, _)) in o.iter_mut().zip(&bases) {
                 // the block's 8 columns of plane dd are contiguous
                 let rp = std::array::from_fn(|i| rb.add(dd * LEFT_STRIDE + i * 8));
                 let lp = std::array::from_fn(|i| lb.add(dd * LEFT_STRIDE + i * 8));
                 let ud = |i: usize| vb.add(i * wb * d * 8 + dd * 8);
                 let (r, l) = if half == 0 {
-                    (t8x8_half::<0>(rp), t8x8_half::<0>(lp))
+                    (V::t8x8_half::<0>(rp), V::t8x8_half::<0>(lp))
                 } else {
-                    (t8x8_half::<1>(rp), t8x8_half::<1>(lp))
+                    (V::t8x8_half::<1>(rp), V::t8x8_half::<1>(lp))
                 };
                 *oj = combine4(r, l, ud, 4 * half, nr);
             }
@@ -124,9 +123,9 @@ unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usi
                 for (oj, &(.., ob)) in o.iter().zip(&bases) {
                     let p = ob.add(dd * c.hw + i * w);
                     if c.stream {
-                        _mm256_stream_ps(p, oj[k]);
+                        V::stream(p, oj[k]);
                     } else {
-                        _mm256_storeu_ps(p, oj[k]);
+                        V::store(p, oj[k]);
                     }
                 }
             }
@@ -140,9 +139,9 @@ unsafe fn combine_blocks<const FULL: bool, const NB: usize>(c: &Combine, xb: usi
 ///
 /// # Safety
 /// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
-#[target_feature(enable = "avx2,fma")]
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(super) unsafe fn hband(
+pub(super) unsafe fn hband<V: Lanes>(
     b: &mut Bufs,
     x: &[f32],
     gr: &[f32],
@@ -161,20 +160,20 @@ pub(super) unsafe fn hband(
     let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
     // the weights first: they were fetched for this (see `fetch_rows`), and the band's D
     // planes of `x`, H·W apart like theirs, would evict them from the cache sets they share
-    to_band(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
-    to_band(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
+    to_band::<V>(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
+    to_band::<V>(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
     if b.stored {
-        to_band(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
+        to_band::<V>(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
     } else {
-        to_band_packed(&b.xpack, (d, wb), nr, &b.zero, &mut b.xh);
+        to_band_packed::<V>(&b.xpack, (d, wb), nr, &b.zero, &mut b.xh);
     }
     let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
     // column x of the band input and of the left scan (both in band layout): its plane dd
     // at + dd·LEFT_STRIDE
     let col = |x: usize| band_at(x, 0, d);
     let lcol = col;
-    let wts = |g: &[f32], x: usize| -> [__m256; 5] {
-        std::array::from_fn(|j| _mm256_loadu_ps(g.as_ptr().add(band_at(x, j, 5))))
+    let wts = |g: &[f32], x: usize| -> [V; 5] {
+        std::array::from_fn(|j| V::load(g.as_ptr().add(band_at(x, j, 5))))
     };
     // Left: x = W−1 → 0, kept whole for the combine.
     let mut m = first_col(
@@ -185,7 +184,7 @@ pub(super) unsafe fn hband(
         &wts(&b.wl, w - 1),
     );
     for xx in (0..w - 1).rev() {
-        m = next_col::<false>(
+        m = next_col::<V, false>(
             xh.add(col(xx)),
             lh.add(lcol(xx + 1)),
             lh.add(lcol(xx)),
@@ -237,7 +236,7 @@ pub(super) unsafe fn hband(
     let mut m = first_col(xh, ring, LEFT_STRIDE, d, &wts(&b.wr, 0));
     for xx in 0..w {
         if xx > 0 {
-            m = next_col::<false>(
+            m = next_col::<V, false>(
                 xh.add(col(xx)),
                 ring.add(slot(xx - 1)),
                 ring.add(slot(xx)),
@@ -252,12 +251,12 @@ pub(super) unsafe fn hband(
         if (xx + 1) % group == 0 {
             let xb = xx + 1 - group;
             match (nr == 8, group) {
-                (true, 32) => combine_blocks::<true, 4>(&ctx, xb),
-                (true, 16) => combine_blocks::<true, 2>(&ctx, xb),
-                (true, _) => combine_blocks::<true, 1>(&ctx, xb),
-                (false, 32) => combine_blocks::<false, 4>(&ctx, xb),
-                (false, 16) => combine_blocks::<false, 2>(&ctx, xb),
-                (false, _) => combine_blocks::<false, 1>(&ctx, xb),
+                (true, 32) => combine_blocks::<V, true, 4>(&ctx, xb),
+                (true, 16) => combine_blocks::<V, true, 2>(&ctx, xb),
+                (true, _) => combine_blocks::<V, true, 1>(&ctx, xb),
+                (false, 32) => combine_blocks::<V, false, 4>(&ctx, xb),
+                (false, 16) => combine_blocks::<V, false, 2>(&ctx, xb),
+                (false, _) => combine_blocks::<V, false, 1>(&ctx, xb),
             }
         }
     }
@@ -276,7 +275,7 @@ pub(super) unsafe fn hband(
         for dd in 0..d {
             // the band's nr rows of plane dd are one run of `out`
             let at = dd * hw + y0 * w;
-            stream_run(&b.staged[dd * 8 * w..][..nr * w], &mut out[at..at + nr * w]);
+            stream_run::<V>(&b.staged[dd * 8 * w..][..nr * w], &mut out[at..at + nr * w]);
         }
     }
 }
@@ -285,7 +284,7 @@ pub(super) unsafe fn hband(
 /// and the partial lines at either end (shared with the bands above and below) with plain
 /// ones.
 #[inline(always)]
-unsafe fn stream_run(src: &[f32], dst: &mut [f32]) {
+unsafe fn stream_run<V: Lanes>(src: &[f32], dst: &mut [f32]) {
     assert!(src.len() == dst.len());
     let n = dst.len();
     let (s, o) = (src.as_ptr(), dst.as_mut_ptr());
@@ -294,8 +293,8 @@ unsafe fn stream_run(src: &[f32], dst: &mut [f32]) {
     let body = head + (n - head) / 16 * 16;
     dst[..head].copy_from_slice(&src[..head]);
     for i in (head..body).step_by(16) {
-        _mm256_stream_ps(o.add(i), _mm256_loadu_ps(s.add(i)));
-        _mm256_stream_ps(o.add(i + 8), _mm256_loadu_ps(s.add(i + 8)));
+        V::stream(o.add(i), V::load(s.add(i)));
+        V::stream(o.add(i + 8), V::load(s.add(i + 8)));
     }
     dst[body..].copy_from_slice(&src[body..]);
 }

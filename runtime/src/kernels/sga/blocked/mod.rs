@@ -1,6 +1,7 @@
-//! SGA's AVX2 path: every scan vectorised over 8 independent scan lines. Each of the four
-//! recurrences runs 8 scan lines at once, with the D disparities of a pixel as D consecutive
-//! vectors; the d±1 taps are carried in registers and the max term `M` is an element-wise max
+//! SGA's blocked path: every scan vectorised over 8 independent scan lines, written once over
+//! 8 [`Lanes`] (an AVX2 register, [`slice_avx2`]; `[f32; 8]` elsewhere, [`slice_portable`]).
+//! Each of the four recurrences runs 8 scan lines at once, with the D disparities of a pixel as
+//! D consecutive vectors; the d±1 taps are carried in registers and the max term `M` is an element-wise max
 //! accumulated in d order while the pixel is produced (the reference's first-index argmax:
 //! `max_ps(candidate, m)` keeps `m` on ties and NaN candidates, a NaN `m` sticks). So there is
 //! no horizontal reduction on any dependency chain, and `M·w4` is one product per pixel.
@@ -46,19 +47,28 @@
 //! Padding lanes (x ≥ W in a row's last block, rows ≥ H in the last band) compute on zeros and
 //! are never stored.
 //!
-//! The files: [`scan`] the recurrence (a pixel of 8 scan lines, a vertical row), [`pack`] the
-//! input copied into blocked rows and band layout (with its prefetches), [`band`] the
-//! horizontal scans of a band and the combine into `out`; here the buffers and the sweeps.
+//! The files: [`lanes`] the 8 lanes per target, [`scan`] the recurrence (a pixel of 8 scan
+//! lines, a vertical row), [`pack`] the input copied into blocked rows and band layout (with
+//! its prefetches), [`band`] the horizontal scans of a band and the combine into `out`; here
+//! the buffers and the sweeps.
+//!
+//! **The portable lanes.** Until 2026-12-24 the portable path was a different algorithm, a row
+//! at a time with the horizontal scans over pixel-major [W,D] copies of each row; the blocked
+//! walk over `[f32; 8]` lanes (with its 8×8 transposes written in SSE2 or NEON, where LLVM had
+//! built them element by element) gives the same bits and, forced on a Zen 3 VM (SSE2), took
+//! 0.53–0.66 of the time on one thread at [1,32,48,64,128] and [1,48,24,32,64] and 0.69–0.81
+//! at GANet-deep's [1,32,65,96,176] (2 threads: 0.46–0.66, 0.69–0.96).
 
 mod band;
+mod lanes;
 mod pack;
 mod scan;
 
 use crate::alloc::Aligned;
 use band::{hband, RING};
+use lanes::{Lanes, P8};
 use pack::{fetch_rows, pack_band, prefetch_band};
 use scan::vrow;
-use std::arch::x86_64::*;
 
 /// Per-thread buffers. "Blocked" rows are [⌈W/8⌉][D][8] (8 pixels of a row per vector,
 /// the D vectors of a block contiguous); band buffers are [⌈W/8⌉][P][8][8] (8 rows of a
@@ -214,12 +224,34 @@ fn band_at(x: usize, p: usize, planes: usize) -> usize {
     ((x / 8 * planes + p) * 8 + x % 8) * 8
 }
 
+/// One (n, c) slice (`x`, `out` [D,H,W], `g[k]` [5,H,W]) on AVX2 lanes.
+///
+/// # Safety
+/// AVX2 and FMA present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn slice_avx2(
+    x: &[f32],
+    g: [&[f32]; 4],
+    h: usize,
+    b: &mut Bufs,
+    out: &mut [f32],
+) {
+    slice::<std::arch::x86_64::__m256>(x, g, h, b, out)
+}
+
+/// One (n, c) slice on portable lanes ([`P8`]).
+pub(super) fn slice_portable(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out: &mut [f32]) {
+    // SAFETY: the portable lanes need no CPU feature; the bounds are asserted inside.
+    unsafe { slice::<P8>(x, g, h, b, out) }
+}
+
 /// One (n, c) slice (`x`, `out` [D,H,W], `g[k]` [5,H,W]), see the module docs.
 ///
 /// # Safety
-/// AVX2 present.
-#[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out: &mut [f32]) {
+/// `V`'s CPU features present.
+#[inline(always)]
+unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out: &mut [f32]) {
     let (d, w, wb) = (b.d, b.w, b.wb);
     let (hw, row) = (h * w, wb * d * 8);
     let dims = (d, w, wb);
@@ -256,17 +288,17 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
             }
         };
         if y % 8 == 0 {
-            pack_band(x, dims, hw, y, 8.min(h - y), &mut b.xpack);
+            pack_band::<V>(x, dims, hw, y, 8.min(h - y), &mut b.xpack);
         }
         // an eighth of the next band's planes on the way to L2 per row: as it is read from
         // DRAM, while this band's rows are computed
         let next_band = y / 8 * 8 + 8;
         if next_band < h {
             let (i, nr) = (y % 8, 8.min(h - next_band));
-            prefetch_band(x, hw, w, next_band, nr, i * d / 8..(i + 1) * d / 8);
+            prefetch_band::<V>(x, hw, w, next_band, nr, i * d / 8..(i + 1) * d / 8);
         }
         let xp = &b.xpack[y % 8 * row..][..row];
-        vrow(
+        vrow::<V>(
             &mut b.row,
             dims,
             x,
@@ -291,7 +323,7 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
         // the band's first row in `b.vert`
         let v0 = if stored { y0 } else { 0 };
         if !stored {
-            pack_band(x, dims, hw, y0, nr, &mut b.xpack);
+            pack_band::<V>(x, dims, hw, y0, nr, &mut b.xpack);
             // `row.mrow`: the max of the row above the band; the up scan's is kept aside
             std::mem::swap(&mut b.row.mrow, &mut b.up_max);
             if y0 > 0 {
@@ -307,7 +339,7 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
                     (y0 > 0).then(|| &b.ckpt[(y0 / 8 - 1) * row..][..row])
                 };
                 let xp = Some(&b.xpack[(y - y0) * row..][..row]);
-                vrow(
+                vrow::<V>(
                     &mut b.row,
                     dims,
                     x,
@@ -327,8 +359,8 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
             if y == y0 {
                 // the band's right and left weights are read only by its band transpose,
                 // straight from DRAM: fetched now, they arrive while the last up row runs
-                fetch_rows(g[2], 5, hw, w, y0, nr);
-                fetch_rows(g[3], 5, hw, w, y0, nr);
+                fetch_rows::<V>(g[2], 5, hw, w, y0, nr);
+                fetch_rows::<V>(g[3], 5, hw, w, y0, nr);
             }
             let next = (y > 0).then_some(-(w as isize));
             // rows alternate between the two slots of `b.rows`
@@ -339,7 +371,7 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
                 (odd, &even[..])
             };
             let vy = v0 + y - y0;
-            vrow(
+            vrow::<V>(
                 &mut b.row,
                 dims,
                 x,
@@ -353,9 +385,9 @@ pub(super) unsafe fn slice(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, ou
                 (!stored).then(|| &b.xpack[(y - y0) * row..][..row]),
             );
         }
-        hband(b, x, g[2], g[3], out, y0, nr, hw, v0);
+        hband::<V>(b, x, g[2], g[3], out, y0, nr, hw, v0);
     }
     // Streaming stores are weakly ordered: make them visible before the slice is handed
     // back (another thread may read `out` next).
-    _mm_sfence();
+    V::fence();
 }
