@@ -40,12 +40,12 @@ pub(super) unsafe fn prefetch_row<V: Lanes>(
     };
     if let Some(p) = at(dd + PREFETCH_PLANES) {
         for l in (0..w).step_by(16) {
-            V::prefetch_l1(p.wrapping_add(l));
+            V::prefetch::<1>(p.wrapping_add(l));
         }
     }
     if let Some(p) = at(dd + FAR_PLANES) {
         for l in (0..w).step_by(16) {
-            V::prefetch_l2(p.wrapping_add(l));
+            V::prefetch::<2>(p.wrapping_add(l));
         }
     }
 }
@@ -72,10 +72,10 @@ pub(super) unsafe fn fetch_rows<V: Lanes>(
             if l == 0 || a as usize % 4096 < 64 {
                 std::ptr::read_volatile(a);
             } else {
-                V::prefetch_l1(a);
+                V::prefetch::<1>(a);
             }
         }
-        V::prefetch_l1(r.add(nr * w - 1));
+        V::prefetch::<1>(r.add(nr * w - 1));
     }
 }
 
@@ -153,7 +153,7 @@ pub(super) unsafe fn prefetch_band<V: Lanes>(
     for p in planes {
         let r = x.as_ptr().add(p * hw + y0 * w);
         for l in (0..nr * w).step_by(16) {
-            V::prefetch_l2(r.add(l));
+            V::prefetch::<2>(r.add(l));
         }
     }
 }

@@ -29,12 +29,11 @@ pub(crate) trait Lanes: Copy {
     /// # Safety
     /// `r[i] + 4H .. r[i] + 4H + 4` readable for every i.
     unsafe fn t8x8_half<const H: usize>(r: [*const f32; 8]) -> [Self; 4];
+    /// A prefetch of the line at `p` into level `L` of the caches (1 or 2).
+    ///
     /// # Safety
     /// None: a prefetch never faults (the address may be anywhere).
-    unsafe fn prefetch_l1(p: *const f32);
-    /// # Safety
-    /// As [`Lanes::prefetch_l1`].
-    unsafe fn prefetch_l2(p: *const f32);
+    unsafe fn prefetch<const L: u8>(p: *const f32);
     /// Orders the streaming stores before any later store (x86: `sfence`).
     fn fence();
 }
@@ -113,20 +112,11 @@ impl Lanes for P8 {
         }
     }
     #[inline(always)]
-    unsafe fn prefetch_l1(p: *const f32) {
+    unsafe fn prefetch<const L: u8>(p: *const f32) {
         #[cfg(target_arch = "x86_64")]
-        x86::prefetch_l1(p);
+        x86::prefetch::<L>(p);
         #[cfg(target_arch = "aarch64")]
-        arm::prefetch::<1>(p);
-        #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
-        let _ = p;
-    }
-    #[inline(always)]
-    unsafe fn prefetch_l2(p: *const f32) {
-        #[cfg(target_arch = "x86_64")]
-        x86::prefetch_l2(p);
-        #[cfg(target_arch = "aarch64")]
-        arm::prefetch::<2>(p);
+        arm::prefetch::<L>(p);
         #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
         let _ = p;
     }

@@ -39,12 +39,8 @@ impl Lanes for __m256 {
         t8x8_half_avx::<H>(r)
     }
     #[inline(always)]
-    unsafe fn prefetch_l1(p: *const f32) {
-        _mm_prefetch::<_MM_HINT_T0>(p as *const i8)
-    }
-    #[inline(always)]
-    unsafe fn prefetch_l2(p: *const f32) {
-        _mm_prefetch::<_MM_HINT_T1>(p as *const i8)
+    unsafe fn prefetch<const L: u8>(p: *const f32) {
+        prefetch::<L>(p)
     }
     #[inline(always)]
     fn fence() {
@@ -81,13 +77,14 @@ pub(super) unsafe fn t8x8_half<const H: usize>(r: [*const f32; 8]) -> [P8; 4] {
         v
     })
 }
+/// `prefetcht0` (L = 1) or `prefetcht1` (L = 2, into L2 and beyond); it never faults.
 #[inline(always)]
-pub(super) unsafe fn prefetch_l1(p: *const f32) {
-    _mm_prefetch::<_MM_HINT_T0>(p as *const i8)
-}
-#[inline(always)]
-pub(super) unsafe fn prefetch_l2(p: *const f32) {
-    _mm_prefetch::<_MM_HINT_T1>(p as *const i8)
+pub(super) unsafe fn prefetch<const L: u8>(p: *const f32) {
+    if L == 1 {
+        _mm_prefetch::<_MM_HINT_T0>(p as *const i8)
+    } else {
+        _mm_prefetch::<_MM_HINT_T1>(p as *const i8)
+    }
 }
 #[inline(always)]
 pub(super) fn fence() {
