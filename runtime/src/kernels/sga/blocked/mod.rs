@@ -1,12 +1,12 @@
-//! SGA's blocked path: every scan vectorised over 8 independent scan lines, written once over
-//! 8 [`Lanes`] (an AVX2 register, [`slice_avx2`]; `[f32; 8]` elsewhere, [`slice_portable`]).
-//! Each of the four recurrences runs 8 scan lines at once, with the D disparities of a pixel as
-//! D consecutive vectors; the d±1 taps are carried in registers and the max term `M` is an element-wise max
-//! accumulated in d order while the pixel is produced (the reference's first-index argmax:
-//! `max_ps(candidate, m)` keeps `m` on ties and NaN candidates, a NaN `m` sticks). So there is
-//! no horizontal reduction on any dependency chain, and `M·w4` is one product per pixel.
-//! Per (n, c) slice ([D,H,W]) and thread, in two sweeps; `out` is written once, by the
-//! final combine:
+//! SGA's blocked path: every scan vectorised over 8 independent scan lines, written once over 8
+//! [`Lanes`] (an AVX2 register, [`slice_avx2`]; `[f32; 8]` elsewhere, [`slice_portable`]). Each of
+//! the four recurrences runs 8 scan lines at once, with the D disparities of a pixel as D
+//! consecutive vectors; the d±1 taps are carried in registers and the max term `M` is an
+//! element-wise max accumulated in d order while the pixel is produced (the reference's first-index
+//! argmax: `max_ps(candidate, m)` keeps `m` on ties and NaN candidates, a NaN `m` sticks). So there
+//! is no horizontal reduction on any dependency chain, and `M·w4` is one product per pixel.
+//! Per (n, c) slice ([D,H,W]) and thread, in two sweeps; `out` is written once, by the final
+//! combine:
 //! 1. `down` (rows top → bottom: the first read of `x` goes up the addresses, which the
 //!    hardware prefetchers follow better), vectorised over W: the input rows `x[:, y, :]` are
 //!    packed into blocked rows [⌈W/8⌉][D][8] (a block's D vectors contiguous), 8 rows at a

@@ -38,9 +38,10 @@ pub(super) unsafe fn t8x8_half<const H: usize>(r: [*const f32; 8]) -> [P8; 4] {
 /// `prfm pld{L}keep`: a prefetch into level L (1 or 2); it never faults.
 #[inline(always)]
 pub(super) unsafe fn prefetch<const L: u8>(p: *const f32) {
+    use std::arch::asm;
     if L == 1 {
-        std::arch::asm!("prfm pldl1keep, [{0}]", in(reg) p, options(nostack, readonly, preserves_flags));
+        asm!("prfm pldl1keep, [{0}]", in(reg) p, options(nostack, readonly, preserves_flags));
     } else {
-        std::arch::asm!("prfm pldl2keep, [{0}]", in(reg) p, options(nostack, readonly, preserves_flags));
+        asm!("prfm pldl2keep, [{0}]", in(reg) p, options(nostack, readonly, preserves_flags));
     }
 }

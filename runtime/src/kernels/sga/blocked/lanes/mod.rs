@@ -6,24 +6,29 @@
 
 /// Eight f32 lanes and the operations the blocked path needs, with x86's semantics where they
 /// could differ: [`Lanes::max`] is `maxps`.
+///
+/// Every method is `unsafe`: the AVX2 lanes' methods may only run inside code compiled with
+/// AVX2 and FMA (the intrinsics are inlined there), which is the caller's to ensure.
 pub(crate) trait Lanes: Copy {
-    fn zero() -> Self;
+    /// # Safety
+    /// The lane type's CPU features are present (for all the methods below).
+    unsafe fn zero() -> Self;
     /// # Safety
     /// `p .. p + 8` readable.
     unsafe fn load(p: *const f32) -> Self;
     /// # Safety
     /// `p .. p + 8` writable.
     unsafe fn store(p: *mut f32, v: Self);
-    /// A store that bypasses the caches where the target has one (x86: `movntps`, which needs
-    /// `p` 32-byte aligned for the AVX2 lanes and 16-byte aligned for [`P8`]); see [`Lanes::fence`].
+    /// A store that bypasses the caches where the target has one (x86: `movntps`); see
+    /// [`Lanes::fence`].
     ///
     /// # Safety
     /// As [`Lanes::store`], and `p` 32-byte aligned.
     unsafe fn stream(p: *mut f32, v: Self);
-    fn add(self, b: Self) -> Self;
-    fn mul(self, b: Self) -> Self;
+    unsafe fn add(self, b: Self) -> Self;
+    unsafe fn mul(self, b: Self) -> Self;
     /// `self > b ? self : b` lane by lane (x86's `maxps`): `b` on ties and where either is NaN.
-    fn max(self, b: Self) -> Self;
+    unsafe fn max(self, b: Self) -> Self;
     /// Half of an 8×8 transpose straight from memory: `out[j]` lane `i` = `r[i][4H + j]`.
     ///
     /// # Safety
@@ -35,7 +40,7 @@ pub(crate) trait Lanes: Copy {
     /// None: a prefetch never faults (the address may be anywhere).
     unsafe fn prefetch<const L: u8>(p: *const f32);
     /// Orders the streaming stores before any later store (x86: `sfence`).
-    fn fence();
+    unsafe fn fence();
 }
 
 /// An 8×8 transpose straight from memory: `out[j]` lane `i` = `r[i][j]`.
@@ -69,7 +74,7 @@ impl P8 {
 
 impl Lanes for P8 {
     #[inline(always)]
-    fn zero() -> Self {
+    unsafe fn zero() -> Self {
         P8([0.0; 8])
     }
     #[inline(always)]
@@ -88,15 +93,15 @@ impl Lanes for P8 {
         Self::store(p, v);
     }
     #[inline(always)]
-    fn add(self, b: Self) -> Self {
+    unsafe fn add(self, b: Self) -> Self {
         self.zip(b, |x, y| x + y)
     }
     #[inline(always)]
-    fn mul(self, b: Self) -> Self {
+    unsafe fn mul(self, b: Self) -> Self {
         self.zip(b, |x, y| x * y)
     }
     #[inline(always)]
-    fn max(self, b: Self) -> Self {
+    unsafe fn max(self, b: Self) -> Self {
         self.zip(b, |x, y| if x > y { x } else { y })
     }
     #[inline(always)]
@@ -121,7 +126,7 @@ impl Lanes for P8 {
         let _ = p;
     }
     #[inline(always)]
-    fn fence() {
+    unsafe fn fence() {
         #[cfg(target_arch = "x86_64")]
         x86::fence();
     }

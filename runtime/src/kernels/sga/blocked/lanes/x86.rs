@@ -4,11 +4,11 @@
 use super::{Lanes, P8};
 use std::arch::x86_64::*;
 
-// Only inlined into functions compiled with AVX2 and FMA (see the module docs).
+// Only inlined into functions compiled with AVX2 and FMA (see `Lanes`).
 impl Lanes for __m256 {
     #[inline(always)]
-    fn zero() -> Self {
-        unsafe { _mm256_setzero_ps() }
+    unsafe fn zero() -> Self {
+        _mm256_setzero_ps()
     }
     #[inline(always)]
     unsafe fn load(p: *const f32) -> Self {
@@ -23,16 +23,16 @@ impl Lanes for __m256 {
         _mm256_stream_ps(p, v)
     }
     #[inline(always)]
-    fn add(self, b: Self) -> Self {
-        unsafe { _mm256_add_ps(self, b) }
+    unsafe fn add(self, b: Self) -> Self {
+        _mm256_add_ps(self, b)
     }
     #[inline(always)]
-    fn mul(self, b: Self) -> Self {
-        unsafe { _mm256_mul_ps(self, b) }
+    unsafe fn mul(self, b: Self) -> Self {
+        _mm256_mul_ps(self, b)
     }
     #[inline(always)]
-    fn max(self, b: Self) -> Self {
-        unsafe { _mm256_max_ps(self, b) }
+    unsafe fn max(self, b: Self) -> Self {
+        _mm256_max_ps(self, b)
     }
     #[inline(always)]
     unsafe fn t8x8_half<const H: usize>(r: [*const f32; 8]) -> [Self; 4] {
@@ -43,8 +43,8 @@ impl Lanes for __m256 {
         prefetch::<L>(p)
     }
     #[inline(always)]
-    fn fence() {
-        unsafe { _mm_sfence() }
+    unsafe fn fence() {
+        _mm_sfence()
     }
 }
 
