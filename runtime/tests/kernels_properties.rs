@@ -21,7 +21,7 @@ fn sga_simd_boundaries_bit_exactly() {
     let mut seed = 1500;
     for d in [7, 8, 9, 15, 16, 17] {
         // 16 and 32: whole cache lines per row, the streaming-store combine on aligned outputs;
-        // 128: its groups of 32 columns (see `sga::combine_group`)
+        // 128: its groups of 32 columns (see `sga::blocked::band::combine_group`)
         for w in [7, 8, 9, 16, 17, 32, 128] {
             // the AVX2 path works on bands of 8 rows: heights around the band edges
             for h in [1, 2, 3, 5, 7, 8, 9, 16, 17] {
