@@ -138,7 +138,7 @@ unsafe fn combine_blocks<V: Lanes, const FULL: bool, const NB: usize>(c: &Combin
 /// `b.vert`).
 ///
 /// # Safety
-/// AVX2 present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
+/// `V`'s CPU features present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn hband<V: Lanes>(

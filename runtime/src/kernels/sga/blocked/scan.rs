@@ -124,7 +124,7 @@ pub(super) unsafe fn next_col<V: Lanes, const MERGE: bool>(
 /// the row is already packed there (by [`pack_band`](super::pack::pack_band)) and `x` is not read.
 ///
 /// # Safety
-/// AVX2 present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
+/// `V`'s CPU features present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn vrow<V: Lanes>(
