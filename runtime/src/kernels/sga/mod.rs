@@ -10,7 +10,7 @@
 //! scan lines and keeps a slice's `down` scan in one of two [`Plan`]s. It is written once over
 //! 8 lanes: an AVX2 register on x86-64 CPUs with AVX2 and FMA (detected at run time), and
 //! `[f32; 8]` elsewhere (x86 without AVX2, aarch64, or forced: two SSE2 or NEON registers).
-//! The portable lanes replaced a row-at-a-time path that took 1.5–2× as long (see
+//! The portable lanes replaced a row-at-a-time path that took 1.2–2.2× as long (see
 //! `runtime/SPEED.md`).
 //!
 //! **Threads.** Work items are the N·C slices (independent scan lines grouped by slice).
