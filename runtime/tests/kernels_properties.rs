@@ -3,7 +3,6 @@
 //! cost volume must be bit-identical; the others within `1e-5 · max(1, max|ref|)`.
 
 mod kernels_support;
-use dafc_runtime::kernels::sga;
 use kernels_support::cases::{self, run_many};
 use kernels_support::Rng;
 
@@ -38,34 +37,13 @@ fn sga_simd_boundaries_bit_exactly() {
 /// with NaNs and infinities in the input.
 #[test]
 fn sga_plans_bit_exactly() {
-    let mut seed = 1900;
-    for d in [1, 7, 9, 17, 65] {
-        for w in [7, 16, 17, 32, 128] {
-            for h in [1, 7, 8, 9, 15, 16, 17, 24, 25, 33] {
-                let mut rng = Rng::new(seed);
-                let mut case = cases::sga_sized(&mut rng, seed, d, h, w);
-                if seed % 5 == 0 {
-                    let v = &mut case.inputs[0].as_mut().expect("SGA has all inputs").1;
-                    let at = rng.range(0, v.len() - 1);
-                    v[at] = [f32::NAN, f32::INFINITY][rng.range(0, 1)];
-                    case.label += " poisoned";
-                }
-                check_both_plans(&case);
-                seed += 1;
-            }
-        }
-    }
-}
-
-/// An SGA case under both of the AVX2 path's plans for the down scan.
-fn check_both_plans(case: &cases::Case) {
-    for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
-        case.check_with(|v, out, threads| {
-            let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
-            let x = v[0].expect("SGA has all inputs");
-            sga::run_planned(x.shape, x.data, g, out, threads, plan);
-            Ok(())
-        });
+    let (ds, ws, hs) = (
+        [1, 7, 9, 17, 65],
+        [7, 16, 17, 32, 128],
+        [1, 7, 8, 9, 15, 16, 17, 24, 25, 33],
+    );
+    for case in cases::sga_edge_cases(1900, &ds, &ws, &hs, 5) {
+        case.check_sga_plans();
     }
 }
 
@@ -75,7 +53,7 @@ fn check_both_plans(case: &cases::Case) {
 #[test]
 fn sga_signed_zeros_bit_exactly() {
     for case in cases::sga_signed_zero_cases() {
-        check_both_plans(&case);
+        case.check_sga_plans();
     }
 }
 

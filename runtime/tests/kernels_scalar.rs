@@ -2,9 +2,8 @@
 //! AVX2 machine. A separate test binary, because the switch is process-wide.
 
 mod kernels_support;
-use dafc_runtime::kernels::{sga, simd::force_scalar};
+use dafc_runtime::kernels::simd::force_scalar;
 use kernels_support::cases::{self, run_many, ALL};
-use kernels_support::Rng;
 
 #[test]
 fn scalar_paths_match_reference() {
@@ -27,28 +26,12 @@ fn scalar_paths_match_reference() {
 #[test]
 fn sga_portable_lanes_at_the_edges_under_both_plans() {
     force_scalar(true);
-    let mut seed = 3100;
-    for d in [1, 7, 8, 9, 17] {
-        for w in [7, 8, 9, 16, 17, 32, 128] {
-            for h in [1, 7, 8, 9, 16, 17] {
-                let mut rng = Rng::new(seed);
-                let mut case = cases::sga_sized(&mut rng, seed, d, h, w);
-                if seed % 4 == 0 {
-                    let v = &mut case.inputs[0].as_mut().expect("SGA has all inputs").1;
-                    let at = rng.range(0, v.len() - 1);
-                    v[at] = [f32::NAN, f32::INFINITY][rng.range(0, 1)];
-                    case.label += " poisoned";
-                }
-                for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
-                    case.check_with(|v, out, threads| {
-                        let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
-                        let x = v[0].expect("SGA has all inputs");
-                        sga::run_planned(x.shape, x.data, g, out, threads, plan);
-                        Ok(())
-                    });
-                }
-                seed += 1;
-            }
-        }
+    let (ds, ws, hs) = (
+        [1, 7, 8, 9, 17],
+        [7, 8, 9, 16, 17, 32, 128],
+        [1, 7, 8, 9, 16, 17],
+    );
+    for case in cases::sga_edge_cases(3100, &ds, &ws, &hs, 4) {
+        case.check_sga_plans();
     }
 }

@@ -2,6 +2,7 @@
 //! border-heavy small sizes, 1×1 images, N = 2, 4-D and 5-D inputs.
 
 use super::*;
+use dafc_runtime::kernels::sga;
 
 /// One generated case: the op, its inputs in schema order (None = absent optional input), the
 /// required agreement and a label that reproduces it.
@@ -16,6 +17,18 @@ impl Case {
     pub fn check(&self) {
         let inputs: Vec<Option<&Input>> = self.inputs.iter().map(|i| i.as_ref()).collect();
         check(&self.op, &inputs, self.agreement, &self.label);
+    }
+
+    /// An SGA case under both plans for the down scan (`sga::Plan`), each forced.
+    pub fn check_sga_plans(&self) {
+        for plan in [sga::Plan::Stored, sga::Plan::Recomputed] {
+            self.check_with(|v, out, threads| {
+                let g = [1, 2, 3, 4].map(|i| v[i].expect("SGA has all inputs").data);
+                let x = v[0].expect("SGA has all inputs");
+                sga::run_planned(x.shape, x.data, g, out, threads, plan);
+                Ok(())
+            });
+        }
     }
 
     /// [`Case::check`] of the optimized kernel as `run` calls it (see [`check_with`]).
@@ -280,6 +293,36 @@ pub const ALL: [(&str, Generator); 8] = [
 /// the first plane that has one. With the guidance (1, ±0, ±0, ±0, ±0) every element is its
 /// input plus signed zeros, so inputs of negative values and zeros of both signs give pixels
 /// whose maxima are zeros of both signs in any plane (the first plane included, or not).
+/// SGA cases at the edges of the bands of 8 rows (which the recomputed plan restarts at) and of
+/// the blocks of 8 columns: one per (d, w, h) of the lists, in that order from `seed` on, every
+/// case whose seed is a multiple of `poison_every` with a NaN or an infinity in its input.
+pub fn sga_edge_cases(
+    mut seed: u64,
+    ds: &[usize],
+    ws: &[usize],
+    hs: &[usize],
+    poison_every: u64,
+) -> Vec<Case> {
+    let mut out = Vec::new();
+    for &d in ds {
+        for &w in ws {
+            for &h in hs {
+                let mut rng = Rng::new(seed);
+                let mut case = sga_sized(&mut rng, seed, d, h, w);
+                if seed.is_multiple_of(poison_every) {
+                    let v = &mut case.inputs[0].as_mut().expect("SGA has all inputs").1;
+                    let at = rng.range(0, v.len() - 1);
+                    v[at] = [f32::NAN, f32::INFINITY][rng.range(0, 1)];
+                    case.label += " poisoned";
+                }
+                out.push(case);
+                seed += 1;
+            }
+        }
+    }
+    out
+}
+
 pub fn sga_signed_zero_cases() -> Vec<Case> {
     let mut seed = 2100;
     let mut out = Vec::new();
