@@ -349,6 +349,22 @@ const PLANS: [(&str, sga::Plan); 2] = [
     ("recomputed_2t", sga::Plan::Recomputed),
 ];
 
+impl Bench {
+    /// The roofline bound (s) with bandwidth `band` (GB/s, the one that bounds this kernel's
+    /// traffic) and compute peak `peak` (GFLOP/s, FMA or mul+add as the kernel computes), and
+    /// which of the four binds it.
+    fn bound(&self, band: f64, peak: f64) -> (f64, &'static str) {
+        let (mem, compute) = (self.bytes / (band * 1e9), self.flops / (peak * 1e9));
+        let by = match (mem >= compute, self.write_bound, self.muladd) {
+            (true, true, _) => "streaming write",
+            (true, false, _) => "triad",
+            (false, _, true) => "mul+add",
+            (false, _, false) => "FMA",
+        };
+        (mem.max(compute), by)
+    }
+}
+
 /// Kernel calls each paired with probes of the machine just before it ([`paired_shares`]).
 const PAIRS: usize = 9;
 
@@ -371,11 +387,16 @@ fn paired_shares(b: &Bench, probes: &mut Probes, mut call: impl FnMut()) -> Vec<
             } else {
                 probes.triad.once(2)
             };
-            let peak = roofline::flops_once(2, b.muladd);
+            // (a kernel without arithmetic, the cost volume, needs no compute probe)
+            let peak = if b.flops > 0.0 {
+                roofline::flops_once(2, b.muladd)
+            } else {
+                f64::INFINITY
+            };
             let t = Instant::now();
             call();
             let dt = t.elapsed().as_secs_f64();
-            (b.bytes / (band * 1e9)).max(b.flops / (peak * 1e9)) / dt
+            b.bound(band, peak).0 / dt
         })
         .collect();
     shares.sort_by(f64::total_cmp);
@@ -485,16 +506,8 @@ fn main() {
     );
     // the roofline bound (s) of `b` and what binds it, with probe values `p`
     let bound_of = |b: &Bench, p: [f64; 4]| {
-        let peak = if b.muladd { p[3] } else { p[2] };
         let band = if b.write_bound { p[1] } else { p[0] };
-        let (mem, compute) = (b.bytes / (band * 1e9), b.flops / (peak * 1e9));
-        let by = match (mem >= compute, b.write_bound, b.muladd) {
-            (true, true, _) => "streaming write",
-            (true, false, _) => "triad",
-            (false, _, true) => "mul+add",
-            (false, _, false) => "FMA",
-        };
-        (mem.max(compute), by)
+        b.bound(band, if b.muladd { p[3] } else { p[2] })
     };
     println!("| kernel | optimized 2t (ms) | reference (ms, scaled) | speed-up | GB/s | GFLOP/s | roofline bound (ms) | bound by | % of roofline | best sample (ms) | best, % of roofline | % of roofline, probes beside it (best) | reference measured |");
     println!("|---|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---|");
