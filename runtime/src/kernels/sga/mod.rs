@@ -25,10 +25,11 @@ use super::Threads;
 /// Where the blocked path keeps the `down` scan until the combine (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Plan {
-    /// [`Plan::Stored`] while every working thread's slice and down scan fit in half the
-    /// last-level cache together, else [`Plan::Recomputed`].
+    /// [`Plan::Stored`] while every working thread's packed slice and down scan fit in half
+    /// the last-level cache together, else [`Plan::Recomputed`].
     Auto,
-    /// The down scan of the whole slice, in a buffer as large as the slice.
+    /// The down scan and the packed input rows of the whole slice, each in a buffer as large
+    /// as the slice.
     Stored,
     /// Only every band's last down row, each band's down rows recomputed from the one above.
     Recomputed,

@@ -135,15 +135,14 @@ unsafe fn combine_blocks<V: Lanes, const FULL: bool, const NB: usize>(c: &Combin
 
 /// The right and left scans of rows y0 .. y0 + nr (nr ≤ 8), vectorised over the rows, and
 /// the combine of all four directions into those rows of `out` (max(up, down) from
-/// `b.vert`).
+/// `b.vert`, the band's input from its packed rows in `b.xpack`).
 ///
 /// # Safety
-/// `V`'s CPU features present; `x`, `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
+/// `V`'s CPU features present; `out` [D,H,W], `gr`, `gl` [5,H,W] (asserted).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn hband<V: Lanes>(
     b: &mut Bufs,
-    x: &[f32],
     gr: &[f32],
     gl: &[f32],
     out: &mut [f32],
@@ -162,11 +161,9 @@ pub(super) unsafe fn hband<V: Lanes>(
     // planes of `x`, H·W apart like theirs, would evict them from the cache sets they share
     to_band::<V>(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
     to_band::<V>(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
-    if b.stored {
-        to_band::<V>(x, d, hw, w, y0, nr, &b.zero, &mut b.xh);
-    } else {
-        to_band_packed::<V>(&b.xpack, (d, wb), nr, &b.zero, &mut b.xh);
-    }
+    // the band's rows of `x`, packed (and just read by the up rows)
+    let xp = &b.xpack[v0 * wb * d * 8..];
+    to_band_packed::<V>(xp, (d, wb), nr, &b.zero, &mut b.xh);
     let (xh, lh, ring) = (b.xh.as_ptr(), b.lh.as_mut_ptr(), b.ring.as_mut_ptr());
     // column x of the band input and of the left scan (both in band layout): its plane dd
     // at + dd·LEFT_STRIDE

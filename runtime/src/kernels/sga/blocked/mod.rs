@@ -15,12 +15,12 @@
 //!    a power-of-two H·W maps onto a few cache sets; while a band's rows are computed the next
 //!    band is prefetched into L2 (what L2 cannot hold goes on to the L3, not back to DRAM).
 //!    The recurrence runs from the previous blocked row to the current one, and the rows stay
-//!    in a per-thread blocked copy of the slice;
-//! 2. bottom → top in bands of 8 rows: the band's `up` rows (as `down`, in two alternating
-//!    blocked rows), each result merged into its `down` row as it is made, the combine's
-//!    first step (`max(up, down)`, in place); then the band is turned into band layout (8
-//!    rows of a column per vector, 8×8 register transposes; blocks of 8 columns interleaved
-//!    per plane, so that a block's 8 columns of a plane are one run for the transposes in and
+//!    in a per-thread blocked copy of the slice (with `Stored`, so do the packed input rows);
+//! 2. bottom → top in bands of 8 rows: the band's `up` rows (as `down`, from the packed
+//!    input rows, in two alternating blocked rows), each result merged into its `down` row as it is made, the combine's
+//!    first step (`max(up, down)`, in place); then the band's packed input is turned into band
+//!    layout (8 rows of a column per vector, 8×8 register transposes; blocks of 8 columns
+//!    interleaved per plane, so that a block's 8 columns of a plane are one run for the transposes in and
 //!    out) and the `left` (kept whole) and `right` (a ring of 16 or 32 columns) scans run over
 //!    it, in the same layout, vectorised over the 8 rows; every finished group of 8 (or, on
 //!    64-byte-aligned rows with W a multiple of 16, 16; with W a multiple of 128, 32) columns
@@ -32,13 +32,15 @@
 //!    `out`, are then streamed out.
 //!
 //! **Two plans for the down scan** ([`Plan`](super::Plan)). `Stored` keeps all H rows of it,
-//! a buffer as large as the slice, and reads `x` in sweep 2 again for the up rows and the band
-//! transpose. `Recomputed` keeps only the last row of every band (and its per-pixel max), and
-//! sweep 2 recomputes each band's down rows from the kept row above the band, packing the
-//! band's rows of `x` once for the down rows, the up rows and the band transpose: a third
-//! vertical scan, for a per-thread working set of one slice instead of two.
-//! [`run`](super::run) picks `Stored` while every working thread's two slices' worth fits
-//! half the last-level cache.
+//! a buffer as large as the slice, and all H packed input rows, another: `x` is read once, by
+//! sweep 1, and sweep 2's up rows and band transposes read the packed rows (until 2026-12-24
+//! sweep 2 read `x` again and packed each up row itself: the packing, D short runs H·W apart
+//! per row, was an eighth of the kernel; 0.91–0.98 of the time now, see `runtime/SPEED.md`).
+//! `Recomputed` keeps only the last row of every band (and its per-pixel max), and sweep 2
+//! recomputes each band's down rows from the kept row above the band, packing the band's rows
+//! of `x` once for the down rows, the up rows and the band transpose: a third vertical scan,
+//! for a per-thread working set of one slice instead of two. [`run`](super::run) picks
+//! `Stored` while every working thread's two slices' worth fits half the last-level cache.
 //!
 //! The recurrence steps three disparities at a time, so that the d−1, d, d+1 taps rotate
 //! through register names instead of being moved (the moves took the add pipes' slots on
@@ -95,8 +97,9 @@ pub(super) struct Bufs {
     /// when not `stored`: the up scan's `row.mrow`, put aside while sweep 2 recomputes a
     /// band's down rows
     up_max: Aligned,
-    /// a band's rows of `x`, packed by [`pack_band`]: sweep 1's, and when not `stored`
-    /// also sweep 2's
+    /// `x` packed into blocked rows by [`pack_band`]: when `stored`, all H rows (sweep 1
+    /// packs them, sweep 2's up rows and band transposes read them again); else the current
+    /// band's 8 rows (sweep 1's, then sweep 2's, packed again)
     xpack: Aligned,
     /// the `up` scan (and, when not `stored`, sweep 1's rows between the kept ones), the
     /// current and the previous blocked row
@@ -120,8 +123,6 @@ pub(super) struct Bufs {
 
 /// The buffers of one vertical-scan row.
 struct RowBufs {
-    /// packed input row (blocked)
-    xb: Aligned,
     /// max over D of the previous row, per pixel ([⌈W/8⌉][8])
     mrow: Aligned,
     /// the last, partial block of the 5 weight rows of a vertical scan, zero-padded ([5][8])
@@ -143,10 +144,9 @@ impl Bufs {
             ckpt: z(if stored { 0 } else { (h - 1) / 8 * row }),
             ckpt_max: z(if stored { 0 } else { (h - 1) / 8 * wb * 8 }),
             up_max: z(wb * 8),
-            xpack: z(8 * row),
+            xpack: z(if stored { h * row } else { 8 * row }),
             rows: z(2 * wb * d * 8),
             row: RowBufs {
-                xb: z(wb * d * 8),
                 mrow: z(wb * 8),
                 wtail: z(5 * 8),
             },
@@ -287,8 +287,10 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
                 ((y > 0).then_some(prev), cur)
             }
         };
+        // where this band's packed rows start in `b.xpack`
+        let xp0 = if stored { y / 8 * 8 * row } else { 0 };
         if y % 8 == 0 {
-            pack_band::<V>(x, dims, hw, y, 8.min(h - y), &mut b.xpack);
+            pack_band::<V>(x, dims, hw, y, 8.min(h - y), &mut b.xpack[xp0..]);
         }
         // an eighth of the next band's planes on the way to L2 per row: as it is read from
         // DRAM, while this band's rows are computed
@@ -297,20 +299,8 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
             let (i, nr) = (y % 8, 8.min(h - next_band));
             prefetch_band::<V>(x, hw, w, next_band, nr, i * d / 8..(i + 1) * d / 8);
         }
-        let xp = &b.xpack[y % 8 * row..][..row];
-        vrow::<V>(
-            &mut b.row,
-            dims,
-            x,
-            g[0],
-            y,
-            hw,
-            prev,
-            cur,
-            None,
-            None,
-            Some(xp),
-        );
+        let xp = &b.xpack[xp0 + y % 8 * row..][..row];
+        vrow::<V>(&mut b.row, dims, g[0], y, hw, prev, cur, None, xp);
         if !stored && is_ckpt(y) {
             b.ckpt_max[y / 8 * wb * 8..][..wb * 8].copy_from_slice(&b.row.mrow);
         }
@@ -320,7 +310,7 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
     // rows (from `b.xpack`), then the band's right and left scans and the combine into `out`.
     for y0 in (0..h).step_by(8).rev() {
         let nr = 8.min(h - y0);
-        // the band's first row in `b.vert`
+        // the band's first row in `b.vert` and `b.xpack`
         let v0 = if stored { y0 } else { 0 };
         if !stored {
             pack_band::<V>(x, dims, hw, y0, nr, &mut b.xpack);
@@ -338,17 +328,15 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
                 } else {
                     (y0 > 0).then(|| &b.ckpt[(y0 / 8 - 1) * row..][..row])
                 };
-                let xp = Some(&b.xpack[(y - y0) * row..][..row]);
+                let xp = &b.xpack[(y - y0) * row..][..row];
                 vrow::<V>(
                     &mut b.row,
                     dims,
-                    x,
                     g[0],
                     y,
                     hw,
                     prev,
                     &mut tail[..row],
-                    None,
                     None,
                     xp,
                 );
@@ -362,7 +350,6 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
                 fetch_rows::<V>(g[2], 5, hw, w, y0, nr);
                 fetch_rows::<V>(g[3], 5, hw, w, y0, nr);
             }
-            let next = (y > 0).then_some(-(w as isize));
             // rows alternate between the two slots of `b.rows`
             let (even, odd) = b.rows.split_at_mut(row);
             let (cur, prev) = if y % 2 == 0 {
@@ -374,18 +361,16 @@ unsafe fn slice<V: Lanes>(x: &[f32], g: [&[f32]; 4], h: usize, b: &mut Bufs, out
             vrow::<V>(
                 &mut b.row,
                 dims,
-                x,
                 g[1],
                 y,
                 hw,
                 (y + 1 < h).then_some(prev),
                 cur,
-                next,
                 Some(&mut b.vert[vy * row..(vy + 1) * row]),
-                (!stored).then(|| &b.xpack[(y - y0) * row..][..row]),
+                &b.xpack[vy * row..][..row],
             );
         }
-        hband::<V>(b, x, g[2], g[3], out, y0, nr, hw, v0);
+        hband::<V>(b, g[2], g[3], out, y0, nr, hw, v0);
     }
     // Streaming stores are weakly ordered: make them visible before the slice is handed
     // back (another thread may read `out` next).

@@ -6,50 +6,6 @@ use super::band_at;
 use super::lanes::t8x8_load;
 use super::lanes::Lanes;
 
-/// How many planes ahead [`prefetch_row`] fetches.
-const PREFETCH_PLANES: usize = 4;
-
-/// How many planes ahead [`prefetch_row`] also fetches into L2 only (`x` from DRAM is
-/// further away than 4 planes of packing). Measured on a 2-core Xeon VM, GANet-deep's
-/// [1,32,65,96,176]: 41.1–42.9 ms against 46.0–47.7 with the L1 prefetch alone, 42.1–44.4
-/// with it moved 16 planes ahead; one thread 83.0–84.3 against 88.3–89.9 ms.
-const FAR_PLANES: usize = 16;
-
-/// Prefetch the row [`PREFETCH_PLANES`] planes after plane `dd` of the image row at `row`
-/// (plane 0; planes `hw` apart) into L1, and the one [`FAR_PLANES`] after it into L2,
-/// continuing into the next row of the sweep (`next` floats away) past the last plane. The
-/// D rows of one image row are H·W apart, which is too far for the hardware prefetchers
-/// and, with H·W a power of two, maps them onto the same cache sets: a whole image row
-/// fetched ahead would evict itself, a few planes ahead stay (L2 has more ways). Prefetches
-/// never fault, so the addresses are computed with wrapping ops.
-#[inline(always)]
-pub(super) unsafe fn prefetch_row<V: Lanes>(
-    row: *const f32,
-    dd: usize,
-    d: usize,
-    hw: usize,
-    w: usize,
-    next: Option<isize>,
-) {
-    let at = |ahead: usize| {
-        if ahead < d {
-            Some(row.wrapping_add(ahead * hw))
-        } else {
-            next.map(|off| row.wrapping_offset(off).wrapping_add((ahead - d) * hw))
-        }
-    };
-    if let Some(p) = at(dd + PREFETCH_PLANES) {
-        for l in (0..w).step_by(16) {
-            V::prefetch::<1>(p.wrapping_add(l));
-        }
-    }
-    if let Some(p) = at(dd + FAR_PLANES) {
-        for l in (0..w).step_by(16) {
-            V::prefetch::<2>(p.wrapping_add(l));
-        }
-    }
-}
-
 /// Start fetching rows y0 .. y0 + nr of each of the `planes` planes of `src` ([P,H,W])
 /// into the cache: the first line of each page with a real load, the others with
 /// prefetches. Measured on Zen 1: prefetching every line gained nothing, this 2–3% of
@@ -79,8 +35,8 @@ pub(super) unsafe fn fetch_rows<V: Lanes>(
     }
 }
 
-/// Rows y0 .. y0 + nr of `x` ([D,H,W]) packed into `dst` as nr blocked rows (as
-/// [`vrow`](super::scan::vrow) packs one), two planes at a time: a plane's nr rows are one run of
+/// Rows y0 .. y0 + nr of `x` ([D,H,W]) packed into `dst` as nr blocked rows (what
+/// [`vrow`](super::scan::vrow) reads), two planes at a time: a plane's nr rows are one run of
 /// `x`, which the hardware prefetchers follow, where a row's D planes, H·W apart, are D short runs;
 /// and the two planes' vectors of a block fill one cache line of `dst`, written in one visit (plane
 /// by plane, every line of `dst` came into L1 twice; in-process interleaved calls, median ratio
@@ -112,7 +68,7 @@ pub(super) unsafe fn pack_band<V: Lanes>(
 /// N consecutive planes of [`pack_band`]: `src` at the first plane's row y0, `o` at its
 /// first vector in the first packed row.
 #[inline(always)]
-pub(super) unsafe fn pack_planes<V: Lanes, const N: usize>(
+unsafe fn pack_planes<V: Lanes, const N: usize>(
     src: *const f32,
     o: *mut f32,
     (d, w, wb): (usize, usize, usize),

@@ -2,7 +2,6 @@
 //! from the previous one ([`next_col`]), and one row of a vertical scan ([`vrow`]).
 
 use super::lanes::Lanes;
-use super::pack::{pack_planes, prefetch_row};
 use super::RowBufs;
 
 /// First pixel of 8 scan lines: `cur[d] = C·w0 + C·w1 + C·w2 + C·w3 + C·w4` for the D
@@ -117,49 +116,32 @@ pub(super) unsafe fn next_col<V: Lanes, const MERGE: bool>(
     m
 }
 
-/// One row `y` of a vertical scan: packs `x[:, y, :]` into `r.xb`, then the blocked row
-/// `cur` from the blocked row `prev` (None: the first row of the scan). `next`: offset of
-/// the next row of the scan, for the packing's prefetches. With `merge` (the up scan),
-/// that blocked down row becomes max(cur, down), the combine's first step. With `packed`,
-/// the row is already packed there (by [`pack_band`](super::pack::pack_band)) and `x` is not read.
+/// One row `y` of a vertical scan: the blocked row `cur` from the blocked row `prev` (None: the
+/// first row of the scan) and the row's input `xb`, packed by
+/// [`pack_band`](super::pack::pack_band). With `merge` (the up scan), that blocked down row
+/// becomes max(cur, down), the combine's first step.
 ///
 /// # Safety
-/// `V`'s CPU features present; `x` is [D,H,W] and `g` [5,H,W] with `y < H` (asserted).
+/// `V`'s CPU features present; `g` is [5,H,W] with `y < H` (asserted).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(super) unsafe fn vrow<V: Lanes>(
     r: &mut RowBufs,
     (d, w, wb): (usize, usize, usize),
-    x: &[f32],
     g: &[f32],
     y: usize,
     hw: usize,
     prev: Option<&[f32]>,
     cur: &mut [f32],
-    next: Option<isize>,
     merge: Option<&mut [f32]>,
-    packed: Option<&[f32]>,
+    xb: &[f32],
 ) {
     assert!(merge.as_ref().is_none_or(|u| u.len() >= wb * d * 8));
     let merge = merge.map(|u| u.as_mut_ptr());
-    assert!(x.len() >= d * hw && g.len() >= 5 * hw && y * w + w <= hw);
+    assert!(g.len() >= 5 * hw && y * w + w <= hw && xb.len() >= wb * d * 8);
     assert!(cur.len() >= wb * d * 8 && prev.is_none_or(|p| p.len() >= wb * d * 8));
     let w8 = w / 8 * 8;
-    let xb = match packed {
-        Some(row) => {
-            assert!(row.len() >= wb * d * 8);
-            row.as_ptr()
-        }
-        None => {
-            let xb = r.xb.as_mut_ptr();
-            for dd in 0..d {
-                prefetch_row::<V>(x.as_ptr().add(y * w), dd, d, hw, w, next);
-                let src = x.as_ptr().add(dd * hw + y * w);
-                pack_planes::<V, 1>(src, xb.add(dd * 8), (d, w, wb), hw, 1);
-            }
-            xb.cast_const()
-        }
-    };
+    let xb = xb.as_ptr();
     // The weights of a block straight from `g`; those of a partial last block (padding
     // lanes zero) from `r.wtail`.
     let wrow = |j: usize| g.as_ptr().add(j * hw + y * w);
