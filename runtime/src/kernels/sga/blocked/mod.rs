@@ -16,20 +16,19 @@
 //!    band is prefetched into L2 (what L2 cannot hold goes on to the L3, not back to DRAM).
 //!    The recurrence runs from the previous blocked row to the current one, and the rows stay
 //!    in a per-thread blocked copy of the slice (with `Stored`, so do the packed input rows);
-//! 2. bottom → top in bands of 8 rows: the band's `up` rows (as `down`, from the packed
-//!    input rows, in two alternating blocked rows), each result merged into its `down` row as it is made, the combine's
-//!    first step (`max(up, down)`, in place); then the band's packed input is turned into band
-//!    layout (8 rows of a column per vector, 8×8 register transposes; blocks of 8 columns
-//!    interleaved per plane, so that a block's 8 columns of a plane are one run for the transposes in and
-//!    out) and the `left` (kept whole) and `right` (a ring of 16 or 32 columns) scans run over
-//!    it, in the same layout, vectorised over the 8 rows; every finished group of 8 (or, on
-//!    64-byte-aligned rows with W a multiple of 16, 16; with W a multiple of 128, 32) columns
-//!    is transposed back and combined with that max in the reference order into `out` (with
-//!    streaming stores of whole cache lines in the 16- and 32-column cases: no read for
-//!    ownership of `out`; see [`band`]). Where `out`'s rows do not start on cache lines (W
-//!    not a multiple of 16, or `out` itself off a line), the band is combined into a
-//!    staging buffer in the caches instead, and each plane's rows of the band, one run of
-//!    `out`, are then streamed out.
+//! 2. bottom → top in bands of 8 rows: the band's `up` rows (as `down`, from the packed input rows,
+//!    in two alternating blocked rows), each result merged into its `down` row as it is made, the
+//!    combine's first step (`max(up, down)`, in place); then the band's packed input is turned into
+//!    band layout (8 rows of a column per vector, 8×8 register transposes; blocks of 8 columns
+//!    interleaved per plane, so that a block's 8 columns of a plane are one run for the transposes
+//!    in and out) and the `left` (kept whole) and `right` (a ring of 16 or 32 columns) scans run
+//!    over it, in the same layout, vectorised over the 8 rows; every finished group of 8 (or, on
+//!    64-byte-aligned rows with W a multiple of 16, 16; with W a multiple of 128, 32) columns is
+//!    transposed back and combined with that max in the reference order into `out` (with streaming
+//!    stores of whole cache lines in the 16- and 32-column cases: no read for ownership of `out`;
+//!    see [`band`]). Where `out`'s rows do not start on cache lines (W not a multiple of 16, or
+//!    `out` itself off a line), the band is combined into a staging buffer in the caches instead,
+//!    and each plane's rows of the band, one run of `out`, are then streamed out.
 //!
 //! **Two plans for the down scan** ([`Plan`](super::Plan)). `Stored` keeps all H rows of it,
 //! a buffer as large as the slice, and all H packed input rows, another: `x` is read once, by
