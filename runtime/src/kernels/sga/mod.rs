@@ -65,9 +65,11 @@ pub fn run_planned(
             // was 3% faster on GANet-deep's slices and recomputed ~8% on KITTI-size ones; on a
             // Zen 3 VM (32 MB L3) recomputed was 9% faster on GANet-deep's slices at 2 threads
             // (17.6 MB of working sets; calls interleaved, median of 20 pairs, twice) and 2%
-            // at 1 thread. A VM's L3 is shared with its neighbours and with the rest of the
-            // slice's traffic (the other slices' `x` and `out` stream through it), so the
-            // working sets must fit in half of it.
+            // at 1 thread; since the stored plan reads `x` once, recomputing is level with it
+            // there (0.98–1.00, three times 20–24 pairs), 1.15× as long at 1 thread, and
+            // the smaller working set. A VM's L3 is shared with its neighbours and with the
+            // rest of the slice's traffic (the other slices' `x` and `out` stream through it),
+            // so the working sets must fit in half of it.
             let working = pool::count(threads).min(shape[0] * shape[1]).max(1);
             working * 2 * vol * 4 <= cache::last_level_bytes() / 2
         }
