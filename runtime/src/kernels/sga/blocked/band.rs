@@ -157,8 +157,8 @@ pub(super) unsafe fn hband<V: Lanes>(
     let vert = b.vert.as_ptr().add(v0 * wb * d * 8);
     // element (row i of the band, plane dd, pixel x) of the blocked vertical rows
     let blk = |i: usize, dd: usize, x: usize| ((i * wb + x / 8) * d + dd) * 8 + x % 8;
-    // the weights first: they were fetched for this (see `fetch_rows`), and the band's D
-    // planes of `x`, H·W apart like theirs, would evict them from the cache sets they share
+    // the weights first, while they are in the cache: they were fetched for this (see
+    // `fetch_rows`), and the band transpose's traffic would evict them
     to_band::<V>(gr, 5, hw, w, y0, nr, &b.zero, &mut b.wr);
     to_band::<V>(gl, 5, hw, w, y0, nr, &b.zero, &mut b.wl);
     // the band's rows of `x`, packed (and just read by the up rows)
