@@ -9,8 +9,8 @@
 //! few L1 sets, and on as many pages as channels). Those copies wait on memory (the C rows,
 //! H·W apart, share the same few cache sets, so the prefetchers cannot run ahead): each
 //! channel's copy asks for the rows of the channel [`AHEAD`] further on.
-//! **SIMD.** Tiles of 8 pixels × 8 disparities, two at a time along a diagonal, where their
-//! right-image vectors coincide ([`tiles_avx2`]): 0.75 loads per FMA. The channel sum runs in
+//! **SIMD.** Tiles of 8 pixels × 8 disparities, three at a time along a diagonal, where their
+//! right-image vectors coincide ([`tiles_avx2`]): 7 loads per 12 FMAs. The channel sum runs in
 //! order (FMA). Planes d ≥ W and the triangle x < d are written as zeros.
 //! **Portable path** (no AVX2, or forced; what aarch64 runs): tiles of 8 pixels × 4
 //! disparities over the same blocks, as `[f32; 8]` lanes that LLVM turns into SSE2 or NEON
@@ -169,11 +169,13 @@ fn tiles_portable(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> 
 /// of [`DB`]) in tiles of 8 pixels × [`DB`] disparities; returns the first pixel not done.
 ///
 /// Tile (b, k) (pixels 8b.., disparities 8k..) reads `R[x − d]` at `8(b − k) + lane − i` for
-/// its disparity 8k + i, exactly where tile (b + 1, k + 1) reads for 8(k + 1) + i: the two are
-/// computed together, each right vector feeding both tiles' FMAs. In halves of 4 disparities
-/// (8 accumulators) that is 2 left and 4 right loads per 8 FMAs, against 1 + 8 for one tile,
-/// whose unaligned right loads (half of them crossing a cache line) bound it. Tiles wholly in
-/// the zero triangle (b < k) are skipped; the caller zeroes x < d.
+/// its disparity 8k + i, exactly where tiles (b + 1, k + 1) and (b + 2, k + 2) read for their
+/// 8(k + j) + i: the three are computed together, each right vector feeding the three tiles'
+/// FMAs. In halves of 4 disparities (12 accumulators) that is 3 left and 4 right loads per 12
+/// FMAs, against 1 + 8 per 8 for one tile, whose unaligned right loads (half of them crossing
+/// a cache line) bound it; and 12 independent FMA chains, where two tiles' 8 only just cover
+/// the latency of two FMA units (two tiles: 1.05–1.06× the time, see `runtime/SPEED.md`).
+/// Tiles wholly in the zero triangle (b < k) are skipped; the caller zeroes x < d.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> usize {
@@ -191,36 +193,47 @@ unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) 
     let rowp: Vec<*mut f32> = rows.iter_mut().map(|o| o.as_mut_ptr()).collect();
     let out = |d: usize, b: usize| rowp[d].add(8 * b);
     for b in 0..nxb {
-        for k in (0..nkb).step_by(2) {
+        for k in (0..nkb).step_by(3) {
             if b < k {
                 continue;
             }
-            if b + 1 < nxb && k + 1 < nkb {
-                let (l0, l1, r0) = (lb(b), lb(b + 1), rb(b, k));
+            if b + 2 < nxb && k + 2 < nkb {
+                let (l0, l1, l2, r0) = (lb(b), lb(b + 1), lb(b + 2), rb(b, k));
                 for half in [0, DB / 2] {
                     let mut a0 = [_mm256_setzero_ps(); DB / 2];
                     let mut a1 = [_mm256_setzero_ps(); DB / 2];
+                    let mut a2 = [_mm256_setzero_ps(); DB / 2];
                     for ci in 0..g.c {
-                        let (v0, v1) = (
+                        let (v0, v1, v2) = (
                             _mm256_loadu_ps(l0.add(ci * 8)),
                             _mm256_loadu_ps(l1.add(ci * 8)),
+                            _mm256_loadu_ps(l2.add(ci * 8)),
                         );
                         let r = r0.add(ci * g.stride).sub(half);
                         for i in 0..DB / 2 {
                             let rv = _mm256_loadu_ps(r.sub(i));
                             a0[i] = _mm256_fmadd_ps(v0, rv, a0[i]);
                             a1[i] = _mm256_fmadd_ps(v1, rv, a1[i]);
+                            a2[i] = _mm256_fmadd_ps(v2, rv, a2[i]);
                         }
                     }
                     for i in 0..DB / 2 {
                         _mm256_storeu_ps(out(8 * k + half + i, b), a0[i]);
-                        _mm256_storeu_ps(out(8 * k + DB + half + i, b + 1), a1[i]);
+                        _mm256_storeu_ps(out(8 * (k + 1) + half + i, b + 1), a1[i]);
+                        _mm256_storeu_ps(out(8 * (k + 2) + half + i, b + 2), a2[i]);
                     }
                 }
             } else {
-                // a tile without a partner (the last pixel block, an odd last disparity block)
-                let outs: [*mut f32; DB] = std::array::from_fn(|i| out(8 * k + i, b));
-                tile_avx2(g.c, g.stride, lb(b), rb(b, k), outs);
+                // the partners that exist, one tile at a time (the last two pixel blocks, a
+                // last disparity block short of a triple): tile (b + j, k + j) reads the right
+                // row where tile (b, k) does
+                for j in 0..3 {
+                    if b + j < nxb && k + j < nkb {
+                        let outs: [*mut f32; DB] =
+                            std::array::from_fn(|i| out(8 * (k + j) + i, b + j));
+                        tile_avx2(g.c, g.stride, lb(b + j), rb(b, k), outs);
+                    }
+                }
             }
         }
     }
