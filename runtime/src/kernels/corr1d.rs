@@ -75,7 +75,7 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
             };
             // every disparity row of image row y (distinct planes)
             let mut rows: Vec<&mut [f32]> = (0..de).map(row).collect();
-            // full blocks of DB disparities: vector pixels in tile pairs, the rest one by one
+            // full blocks of DB disparities: vector pixels in tile triples, the rest one by one
             let full = if avx { de / DB * DB } else { 0 };
             let mut x0 = 0;
             #[cfg(target_arch = "x86_64")]
