@@ -75,7 +75,7 @@ pub fn run(shape: &[usize], l: &[f32], r: &[f32], dmax: usize, out: &mut [f32], 
             };
             // every disparity row of image row y (distinct planes)
             let mut rows: Vec<&mut [f32]> = (0..de).map(row).collect();
-            // full blocks of DB disparities: vector pixels in tile triples, the rest one by one
+            // full blocks of DB disparities: vector pixels along diagonals, the rest one by one
             let full = if avx { de / DB * DB } else { 0 };
             let mut x0 = 0;
             #[cfg(target_arch = "x86_64")]
@@ -170,16 +170,18 @@ fn tiles_portable(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> 
 ///
 /// Tile (b, k) (pixels 8b.., disparities 8k..) reads `R[x − d]` at `8(b − k) + lane − i` for
 /// its disparity 8k + i, exactly where tiles (b + 1, k + 1) and (b + 2, k + 2) read for their
-/// 8(k + j) + i: the three are computed together, each right vector feeding the three tiles'
-/// FMAs. In halves of 4 disparities (12 accumulators) that is 3 left and 4 right loads per 12
-/// FMAs, against 1 + 8 per 8 for one tile, whose unaligned right loads (half of them crossing
-/// a cache line) bound it; and 12 independent FMA chains, where two tiles' 8 only just cover
-/// the latency of two FMA units (two tiles: 1.05–1.06× the time, see `runtime/SPEED.md`).
-/// Tiles wholly in the zero triangle (b < k) are skipped; the caller zeroes x < d.
+/// 8(k + j) + i: the three are computed together ([`diagonal_avx2`]), each right vector
+/// feeding the three tiles' FMAs. In halves of 4 disparities (12 accumulators) that is 3 left
+/// and 4 right loads per 12 FMAs, against 1 + 8 per 8 for one tile, whose unaligned right loads
+/// (half of them crossing a cache line) bound it; and 12 independent FMA chains, where two
+/// tiles' 8 only just cover the latency of two FMA units (two tiles: 1.03–1.10× the time at
+/// D = 40 and 48, see `runtime/SPEED.md`). Where the disparity blocks do not come in threes,
+/// some diagonals are of two tiles ([`diagonal_groups`]); a last pixel block or two end their
+/// diagonals early. Tiles wholly in the zero triangle (b < k) are skipped; the caller zeroes
+/// x < d.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) -> usize {
-    use std::arch::x86_64::*;
     let w8 = g.w / 8 * 8;
     let (nxb, nkb) = (w8 / 8, rows.len() / DB);
     assert!(rows.len().is_multiple_of(DB) && rows.iter().all(|o| o.len() == g.w));
@@ -192,52 +194,118 @@ unsafe fn tiles_avx2(g: &Geom, lp: &[f32], rp: &[f32], rows: &mut [&mut [f32]]) 
     let rb = |b: usize, k: usize| rpp.add(g.pad + 8 * b - 8 * k);
     let rowp: Vec<*mut f32> = rows.iter_mut().map(|o| o.as_mut_ptr()).collect();
     let out = |d: usize, b: usize| rowp[d].add(8 * b);
+    // the disparity blocks in groups of three along the diagonal, or two where three do not
+    // come out even (a lone block would run alone at every pixel block)
+    let groups = diagonal_groups(nkb);
     for b in 0..nxb {
-        for k in (0..nkb).step_by(3) {
+        for &(k, m) in &groups {
             if b < k {
                 continue;
             }
-            if b + 2 < nxb && k + 2 < nkb {
-                let (l0, l1, l2, r0) = (lb(b), lb(b + 1), lb(b + 2), rb(b, k));
-                for half in [0, DB / 2] {
-                    let mut a0 = [_mm256_setzero_ps(); DB / 2];
-                    let mut a1 = [_mm256_setzero_ps(); DB / 2];
-                    let mut a2 = [_mm256_setzero_ps(); DB / 2];
-                    for ci in 0..g.c {
-                        let (v0, v1, v2) = (
-                            _mm256_loadu_ps(l0.add(ci * 8)),
-                            _mm256_loadu_ps(l1.add(ci * 8)),
-                            _mm256_loadu_ps(l2.add(ci * 8)),
-                        );
-                        let r = r0.add(ci * g.stride).sub(half);
-                        for i in 0..DB / 2 {
-                            let rv = _mm256_loadu_ps(r.sub(i));
-                            a0[i] = _mm256_fmadd_ps(v0, rv, a0[i]);
-                            a1[i] = _mm256_fmadd_ps(v1, rv, a1[i]);
-                            a2[i] = _mm256_fmadd_ps(v2, rv, a2[i]);
-                        }
-                    }
-                    for i in 0..DB / 2 {
-                        _mm256_storeu_ps(out(8 * k + half + i, b), a0[i]);
-                        _mm256_storeu_ps(out(8 * (k + 1) + half + i, b + 1), a1[i]);
-                        _mm256_storeu_ps(out(8 * (k + 2) + half + i, b + 2), a2[i]);
-                    }
-                }
-            } else {
-                // the partners that exist, one tile at a time (the last two pixel blocks, a
-                // last disparity block short of a triple): tile (b + j, k + j) reads the right
-                // row where tile (b, k) does
-                for j in 0..3 {
-                    if b + j < nxb && k + j < nkb {
-                        let outs: [*mut f32; DB] =
-                            std::array::from_fn(|i| out(8 * (k + j) + i, b + j));
-                        tile_avx2(g.c, g.stride, lb(b + j), rb(b, k), outs);
-                    }
-                }
+            // tiles (b + j, k + j) that exist (fewer at the last pixel blocks); all read the
+            // right row where tile (b, k) does
+            let t = Tiles {
+                c: g.c,
+                stride: g.stride,
+                l: lb(b),
+                lblock: g.lblock,
+                r: rb(b, k),
+                rows: &rowp,
+                b,
+                k,
+            };
+            match m.min(nxb - b) {
+                3 => diagonal_avx2::<3>(&t),
+                2 => diagonal_avx2::<2>(&t),
+                _ => tile_avx2(
+                    g.c,
+                    g.stride,
+                    t.l,
+                    t.r,
+                    std::array::from_fn(|i| out(8 * k + i, b)),
+                ),
             }
         }
     }
     w8
+}
+
+/// `nkb` disparity blocks as (first block, count) groups of three, with one or two groups of
+/// two where three do not divide them: 4 → 2 + 2, 5 → 3 + 2, 7 → 3 + 2 + 2 (a block alone
+/// would run as single tiles at every pixel block, load-bound).
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+fn diagonal_groups(nkb: usize) -> Vec<(usize, usize)> {
+    let pairs = match nkb % 3 {
+        _ if nkb < 2 => 0,
+        1 => 2,
+        2 => 1,
+        _ => 0,
+    };
+    let triples = (nkb - 2 * pairs) / 3;
+    let sizes = std::iter::repeat_n(3, triples).chain(std::iter::repeat_n(2, pairs));
+    let mut k = 0;
+    let mut v: Vec<(usize, usize)> = sizes
+        .map(|m| {
+            k += m;
+            (k - m, m)
+        })
+        .collect();
+    if nkb == 1 {
+        v.push((0, 1));
+    }
+    v
+}
+
+/// Where the tiles of one diagonal ([`diagonal_avx2`]) read and write: the first tile (b, k)'s
+/// left block `l` (the next ones `lblock` floats apart) and right row `r` (at disparity 8k),
+/// and the disparity rows of the image row.
+#[cfg(target_arch = "x86_64")]
+struct Tiles<'a> {
+    c: usize,
+    stride: usize,
+    l: *const f32,
+    lblock: usize,
+    r: *const f32,
+    rows: &'a [*mut f32],
+    b: usize,
+    k: usize,
+}
+
+/// `N` tiles (b + j, k + j) along a diagonal ([`tiles_avx2`]), in halves of DB / 2
+/// disparities: per channel N left loads and DB / 2 right loads feed N · DB / 2 FMAs (N = 3:
+/// 12 accumulators, with the 3 left vectors and the right one all 16 registers).
+///
+/// # Safety
+/// AVX2+FMA present; the pointers as [`tiles_avx2`] makes them.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn diagonal_avx2<const N: usize>(t: &Tiles) {
+    use std::arch::x86_64::*;
+    for half in [0, DB / 2] {
+        let mut acc = [[_mm256_setzero_ps(); DB / 2]; N];
+        for ci in 0..t.c {
+            let mut v = [_mm256_setzero_ps(); N];
+            for (j, v) in v.iter_mut().enumerate() {
+                *v = _mm256_loadu_ps(t.l.add(j * t.lblock + ci * 8));
+            }
+            let r = t.r.add(ci * t.stride).sub(half);
+            // `i` also selects the right vector (disparity 8k + half + i), so it stays an index
+            #[allow(clippy::needless_range_loop)]
+            for i in 0..DB / 2 {
+                let rv = _mm256_loadu_ps(r.sub(i));
+                for j in 0..N {
+                    acc[j][i] = _mm256_fmadd_ps(v[j], rv, acc[j][i]);
+                }
+            }
+        }
+        for (j, a) in acc.iter().enumerate() {
+            for (i, &a) in a.iter().enumerate() {
+                let d = 8 * (t.k + j) + half + i;
+                _mm256_storeu_ps(t.rows[d].add(8 * (t.b + j)), a);
+            }
+        }
+    }
 }
 
 /// One tile of 8 pixels × [`DB`] disparities ([`tiles_avx2`]): per channel one left load feeds
@@ -260,5 +328,33 @@ unsafe fn tile_avx2(c: usize, stride: usize, l: *const f32, r: *const f32, outs:
     }
     for (o, a) in outs.into_iter().zip(acc) {
         _mm256_storeu_ps(o, a);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::diagonal_groups;
+
+    /// The groups cover the blocks 0..nkb in order, each of 2 or 3 (1 only when there is one
+    /// block), with as many threes as a cover without ones allows.
+    #[test]
+    fn diagonal_groups_cover_the_blocks_in_twos_and_threes() {
+        for nkb in 0..40 {
+            let g = diagonal_groups(nkb);
+            let mut next = 0;
+            for &(k, m) in &g {
+                assert_eq!(k, next, "nkb {nkb}: {g:?}");
+                assert!(
+                    (2..=3).contains(&m) || (nkb == 1 && m == 1),
+                    "nkb {nkb}: {g:?}"
+                );
+                next += m;
+            }
+            assert_eq!(next, nkb, "nkb {nkb}: {g:?}");
+            let twos = g.iter().filter(|&&(_, m)| m == 2).count();
+            assert!(twos <= 2, "nkb {nkb}: {g:?}");
+        }
+        assert_eq!(diagonal_groups(6), [(0, 3), (3, 3)]);
+        assert_eq!(diagonal_groups(4), [(0, 2), (2, 2)]);
     }
 }
