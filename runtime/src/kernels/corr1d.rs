@@ -9,9 +9,10 @@
 //! few L1 sets, and on as many pages as channels). Those copies wait on memory (the C rows,
 //! H·W apart, share the same few cache sets, so the prefetchers cannot run ahead): each
 //! channel's copy asks for the rows of the channel [`AHEAD`] further on.
-//! **SIMD.** Tiles of 8 pixels × 8 disparities, three at a time along a diagonal, where their
-//! right-image vectors coincide ([`tiles_avx2`]): 7 loads per 12 FMAs. The channel sum runs in
-//! order (FMA). Planes d ≥ W and the triangle x < d are written as zeros.
+//! **SIMD.** Tiles of 8 pixels × 8 disparities, three at a time along a diagonal (two where the
+//! disparity blocks do not come in threes), where their right-image vectors coincide
+//! ([`tiles_avx2`]): 7 loads per 12 FMAs. The channel sum runs in order (FMA). Planes d ≥ W and
+//! the triangle x < d are written as zeros.
 //! **Portable path** (no AVX2, or forced; what aarch64 runs): tiles of 8 pixels × 4
 //! disparities over the same blocks, as `[f32; 8]` lanes that LLVM turns into SSE2 or NEON
 //! vectors ([`tiles_portable`]), with the same bits as pixel by pixel (channels H·W apart):
