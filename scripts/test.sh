@@ -2,8 +2,9 @@
 # The whole test suite, as CI runs it (.ci/run calls exactly this script):
 # set-up, formatting, lints, the release build (which writes target/release/libdafc_ort.so),
 # the Rust tests (tract, the ort crate, error cases), the Python onnxruntime tests that load
-# libdafc_ort.so, then a short run of every fuzz target (DAFC_FUZZ_SECS each, default 20; 0
-# skips it). Stops at the first failing step.
+# libdafc_ort.so, the kernels' tests under AddressSanitizer (DAFC_ASAN=0 skips them), then a
+# short run of every fuzz target (DAFC_FUZZ_SECS each, default 20; 0 skips it). Stops at the
+# first failing step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -33,13 +34,25 @@ step "Python onnxruntime with libdafc_ort.so"
 # The script prints one line per test and a final "N passed, N failed" line.
 .venv/bin/python tests/python/test_ops_ort.py --lib target/release/libdafc_ort.so
 
+fuzz_secs="${DAFC_FUZZ_SECS:-20}"
+asan="${DAFC_ASAN:-1}"
+if [ "$asan" != 0 ] || [ "$fuzz_secs" != 0 ]; then
+  # The tests' exports and weights (target/dafc-test, about 3 GB) are not needed any more: free
+  # the space for the ASan builds below (about 1.1 and 2.4 GB). A CI machine ran out of disk
+  # here.
+  rm -rf target/dafc-test
+fi
+
+# A kernel's load or store outside its buffer fails here (DAFC_ASAN=0 skips it).
+if [ "$asan" != 0 ]; then
+  step "the kernels' tests under AddressSanitizer (target/asan, removed afterwards)"
+  scripts/asan.sh
+  rm -rf target/asan
+fi
+
 # A crash, an allocation past 2 GB or a 10 s hang in any reader fails here. Its own ASan
 # build (fuzz/target, not shared with the build above), then ${DAFC_FUZZ_SECS} s per target.
-fuzz_secs="${DAFC_FUZZ_SECS:-20}"
 if [ "$fuzz_secs" != 0 ]; then
-  # The tests' exports and weights (target/dafc-test, about 3 GB) are not needed any more:
-  # free the space for the ASan build (about 2.4 GB). A CI machine ran out of disk here.
-  rm -rf target/dafc-test
   step "fuzz smoke: every target of fuzz/ for ${fuzz_secs} s from the committed seeds"
   if ! cargo fuzz --version >/dev/null 2>&1; then
     cargo install cargo-fuzz --version 0.13.2 --locked
