@@ -17,9 +17,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 models=0
-if [ "${1:-}" = "--models" ]; then
-  models=1
-fi
+case "${1:-}" in
+  "") ;;
+  --models) models=1 ;;
+  *) echo "scripts/asan.sh: unknown argument '$1' (usage: scripts/asan.sh [--models])" >&2; exit 2 ;;
+esac
 if [ -z "${ORT_DYLIB_PATH:-}" ] && [ -f .venv/ort_dylib_path ]; then
   ORT_DYLIB_PATH="$(cat .venv/ort_dylib_path)"
   export ORT_DYLIB_PATH
