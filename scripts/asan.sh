@@ -6,7 +6,7 @@
 # ends read from the neighbouring row and blend away must stay inside the volume (a 32-byte
 # load there instead of the masked one fails here with a heap-buffer-overflow). Prefetches are
 # hints and are not checked. With --models, also the conformance crate's tract and onnxruntime
-# tests and all 19 model fixtures (about 25 more minutes on 2 cores).
+# tests and all 19 model fixtures (about 20 more minutes on 2 cores; 28.6 minutes in all).
 #
 #   scripts/asan.sh [--models]
 #
@@ -22,10 +22,8 @@ case "${1:-}" in
   --models) models=1 ;;
   *) echo "scripts/asan.sh: unknown argument '$1' (usage: scripts/asan.sh [--models])" >&2; exit 2 ;;
 esac
-if [ -z "${ORT_DYLIB_PATH:-}" ] && [ -f .venv/ort_dylib_path ]; then
-  ORT_DYLIB_PATH="$(cat .venv/ort_dylib_path)"
-  export ORT_DYLIB_PATH
-fi
+# (onnxruntime, for the ort adapter's tests: $ORT_DYLIB_PATH, else the runtime's own fallback
+# to .venv/ort_dylib_path, see runtime/src/ort/env.rs)
 export RUSTC_BOOTSTRAP=1 RUSTFLAGS="-Zsanitizer=address" CARGO_TARGET_DIR=target/asan
 # A one-off build: no incremental cache.
 export CARGO_INCREMENTAL=0
